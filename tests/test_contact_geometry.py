@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 from cdso_twin.contact.hertz import hertz_from_load
 from cdso_twin.contact.reference import ReferenceContact
 from cdso_twin.contact.report import geometry_table, rigid_contact
-from cdso_twin.contact.wheel_roller import (D, DIAG_SIZE, ND, WheelRollerPair,
+from cdso_twin.contact.wheel_roller import (D, DIAG_SIZE, NCONT, ND, WheelRollerPair,
                                             make_force_user_function)
 
 CASES = [dict(), dict(alpha=1 / 40), dict(alpha=0.0), dict(r_roller=math.inf),
@@ -138,7 +138,7 @@ def test_hot_path_equals_reference(side, r_roller, friction):
         buf = np.zeros(DIAG_SIZE)
         hot = pair.evaluate(pos, rv, vel, wb, om, out=buf)
         slow, cts = ref.forces(pos, rv, vel, wb, om)
-        assert int(buf[0] + buf[ND]) == len(cts)
+        assert int(sum(buf[k * ND] for k in range(NCONT))) == len(cts)
         n_contacts += len(cts)
         scale = max(np.max(np.abs(slow)), 1e-300)
         assert np.max(np.abs(hot - slow)) <= 1e-9 * scale, (pos, rv)

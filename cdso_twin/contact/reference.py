@@ -21,7 +21,8 @@ from .hertz import hertz_from_load
 from .kalker import kalker_coefficients
 from .polach import falling_friction, polach_forces
 from .wheel_roller import (I_DAMP, I_ESTAR, I_FA, I_FB, I_G, I_KA, I_KS, I_MU0, I_RC, I_RH, I_RN,
-                           I_RY0, I_VMIN, I_WH, I_WN, I_WY0, I_XC, I_YC, I_ZC, WheelRollerPair)
+                           I_RY0, I_VMIN, I_WH, I_WN, I_WY0, I_XC, I_YC, I_ZC, NCONT, DAMPING_RAMP,
+                           WheelRollerPair)
 
 
 def _ppoly(y0, h, n, table):
@@ -100,7 +101,7 @@ class ReferenceContact:
         return self.gap(self.point(R, p, u, th)), th
 
     def contacts(self, pos, rotvec):
-        """Contact points with negative gap, deepest first, at most two: list of dicts."""
+        """Contact points with negative gap, deepest first, at most NCONT: list of dicts."""
         R = Rotation.from_rotvec(np.asarray(rotvec, float)).as_matrix()
         p = np.asarray(pos, float)
         n = int(round((self.u_range[1] - self.u_range[0]) / self.scan_step))
@@ -140,7 +141,7 @@ class ReferenceContact:
                 if g < 0.0 and all(abs(u - f[0]) > 1e-7 for f in found):
                     found.append((u, th, g))
         found.sort(key=lambda c: c[2])
-        return [self._geometry(R, p, u, th) for u, th, _ in found[:2]]
+        return [self._geometry(R, p, u, th) for u, th, _ in found[:NCONT]]
 
     def _geometry(self, R, p, u, th):
         r, r1, r2 = float(self.r(u)), float(self.r1(u)), float(self.r2(u))
@@ -203,7 +204,8 @@ class ReferenceContact:
             om = 0.0 if self.rail else omega_r
             v_r = np.cross(om * ey, X - self.axis)
             rel = v_w - v_r
-            N = max(Ne - P[I_DAMP] * (rel @ n), 0.0)
+            x = min(max(c["delta"] / DAMPING_RAMP, 0.0), 1.0)      # damping faded in (smoothstep)
+            N = max(Ne - P[I_DAMP] * x * x * (3.0 - 2.0 * x) * (rel @ n), 0.0)
             V = max(abs((v - v_r) @ t1), P[I_VMIN])
             xi, eta = rel @ t1 / V, rel @ t2 / V
             phi = (w - om * ey) @ n / V

@@ -59,7 +59,13 @@ I_SCAN, I_G, I_ESTAR, I_DAMP = 11, 12, 13, 14
 I_MU0, I_FA, I_FB, I_KA, I_KS, I_VMIN, I_MARGIN, I_YTAPE = 15, 16, 17, 18, 19, 20, 21, 22
 N_PARAMS = 23
 
-#: Diagnostics written per contact (at most 2 contacts per wheel) into the optional ``out`` buffer.
+#: Most contact points of one wheel that carry a force. S1002 on the 60E1 1:20 roller touches at
+#: three points at once between 6.06 and 6.37 mm lateral shift (tread, s = -16 mm and the flange
+#: root at 24-33 deg): with only the two deepest kept, the third one's force (tens of kN) switched
+#: on and off as the depths changed rank and the 3D solver diverged (docs/contact.md "Flange
+#: contact"). Four leaves room for the flange itself.
+NCONT = 4
+#: Diagnostics written per contact (at most NCONT contacts per wheel) into the optional ``out`` buffer.
 DIAG_NAMES = ("active", "u", "s_wheel", "y_roller", "x", "y", "z", "nx", "ny", "nz",
               "contact_angle", "rolling_radius", "gap", "delta", "N", "T_long", "T_lat",
               "xi", "eta", "phi", "a", "b", "p0", "mu", "theta", "A", "B",
@@ -67,9 +73,14 @@ DIAG_NAMES = ("active", "u", "s_wheel", "y_roller", "x", "y", "z", "nx", "ny", "
 ND = len(DIAG_NAMES)
 D = {name: i for i, name in enumerate(DIAG_NAMES)}
 #: Length of the diagnostics buffer for one wheel.
-DIAG_SIZE = 2 * ND
+DIAG_SIZE = NCONT * ND
 #: Most local minima of the scanned gap refined per wheel (tread, flange root, flange, ...).
 NCAND = 6
+#: Normal approach (m) over which the contact damping fades in from 0 (smoothstep): with the full
+#: damping from the first touch, a point closing at v jumps from 0 to damping * v (2.3 kN for a
+#: tread point closing at 12 mm/s) and the 3D solver's Newton fails. The static approach of a
+#: rig wheel is 0.13 mm: running contacts are never inside the ramp.
+DAMPING_RAMP = 1.0e-5
 
 
 def spline_table(x: np.ndarray, y: np.ndarray, step: float, source: str = "") -> tuple[float, float, int, np.ndarray]:
@@ -520,22 +531,23 @@ def _write_contact(u, th, slot, margin, px, py, pz, R00, R01, R02, R10, R11, R12
 
 @njit(cache=True)
 def contact_points(px, py, pz, rx, ry, rz, P, WT, RT, margin, out):
-    """Detect up to two contact points of one wheel for the pose (position px, py, pz in m;
+    """Detect up to NCONT contact points of one wheel for the pose (position px, py, pz in m;
     rotation vector rx, ry, rz in rad): see :func:`_detect`."""
     return _detect(px, py, pz, rx, ry, rz, P, WT, RT, margin, out, np.empty(0))
 
 
 @njit(cache=True)
 def _detect(px, py, pz, rx, ry, rz, P, WT, RT, margin, out, seeds):
-    """Detect up to two contact points of one wheel for the pose (position px, py, pz in m;
+    """Detect up to NCONT contact points of one wheel for the pose (position px, py, pz in m;
     rotation vector rx, ry, rz in rad). Candidates are local minima of the radial gap over the
-    wheel slices with a gap below ``margin`` (m); the two deepest are refined.
+    wheel slices with a gap below ``margin`` (m); up to NCAND are refined, the NCONT deepest
+    distinct minima are kept.
 
     Writes the geometric diagnostics (active, u, s_wheel, y_roller, x, y, z, nx, ny, nz,
     contact_angle, rolling_radius, gap, delta, theta, A, B, roller_radius and the principal
     curvatures kw_roll, kw_lat, kr_roll, kr_lat, convex positive, 1/m) of contact k into
     out[k*ND:(k+1)*ND]
-    (sorted by gap, deepest first) and returns the number of contacts found (0, 1, 2).
+    (sorted by gap, deepest first) and returns the number of contacts found (0 ... NCONT).
     If ``seeds`` has room (1 + 2 NCAND floats), every distinct refined minimum with a gap below
     margin is stored there too: seeds[0] = count, then (u, theta) pairs.
     """
@@ -555,9 +567,9 @@ def _detect(px, py, pz, rx, ry, rz, P, WT, RT, margin, out, seeds):
     hs = P[I_SCAN]
     nscan = int((wn * wh) / hs)
     big = 1e30
-    # up to NCAND scan candidates (estimated gap, u, theta), sorted, kept in the second diagnostics
+    # up to NCAND scan candidates (estimated gap, u, theta), sorted, kept in the last diagnostics
     # slot, which is written only after all of them are refined
-    cb = ND
+    cb = (NCONT - 1) * ND
     ncand = 0
     gm2 = big  # gap two slices back
     gm1 = big  # gap one slice back
@@ -679,55 +691,60 @@ def _detect(px, py, pz, rx, ry, rz, P, WT, RT, margin, out, seeds):
         gm2 = gm1
         gm1 = g
         um1 = u
-    # refine every candidate, keep the two deepest distinct minima
+    # refine every candidate; the distinct refined minima (gap, u, theta) replace the estimates in
+    # place, sorted by gap (entry nref <= c: only candidates already refined are overwritten)
     if seeds.shape[0] > 0:
         seeds[0] = 0.0
-    sa_g = big
-    sa_u = 0.0
-    sa_t = 0.0
-    sb_g = big
-    sb_u = 0.0
-    sb_t = 0.0
+    nref = 0
     for c in range(ncand):
         us = out[cb + 3 * c + 1]
         ts = out[cb + 3 * c + 2]
         ok, u, th = _refine(us, ts, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P, WT, RT)
         if not ok:
             continue
-        if (sa_g < big and abs(u - sa_u) < 1e-7) or (sb_g < big and abs(u - sb_u) < 1e-7):
+        dup = False
+        for j in range(nref):
+            if abs(u - out[cb + 3 * j + 1]) < 1e-7:
+                dup = True
+        if dup:
             continue
         gr = _gap_at(u, th, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P, WT, RT)
         if gr >= margin:
             continue
         if seeds.shape[0] > 0:
             m = int(seeds[0])
-            dup = False
-            for j in range(m):
-                if abs(u - seeds[1 + 2 * j]) < 1e-7:
-                    dup = True
-            if not dup:
-                seeds[1 + 2 * m] = u
-                seeds[2 + 2 * m] = th
-                seeds[0] = m + 1
-        if gr < sa_g:
-            sb_g, sb_u, sb_t = sa_g, sa_u, sa_t
-            sa_g, sa_u, sa_t = gr, u, th
-        elif gr < sb_g:
-            sb_g, sb_u, sb_t = gr, u, th
+            seeds[1 + 2 * m] = u
+            seeds[2 + 2 * m] = th
+            seeds[0] = m + 1
+        kk = nref
+        while kk > 0 and out[cb + 3 * (kk - 1)] > gr:
+            out[cb + 3 * kk] = out[cb + 3 * (kk - 1)]
+            out[cb + 3 * kk + 1] = out[cb + 3 * (kk - 1) + 1]
+            out[cb + 3 * kk + 2] = out[cb + 3 * (kk - 1) + 2]
+            kk -= 1
+        out[cb + 3 * kk] = gr
+        out[cb + 3 * kk + 1] = u
+        out[cb + 3 * kk + 2] = th
+        nref += 1
+    return _write_sorted(nref, cb, margin, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22,
+                         P, WT, RT, out)
+
+
+@njit(cache=True)
+def _write_sorted(nref, cb, margin, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P, WT, RT, out):
+    """Write the contacts of the nref minima (gap, u, theta) sorted at out[cb:], deepest first,
+    whose gap is below margin, into the slots 0 ... NCONT-1 (the list lies in the last slot: an
+    entry is read before its slot is written); zero the unused slots. Returns their number."""
     nfound = 0
-    for c in range(2):
-        if c == 0:
-            if sa_g >= big:
-                break
-            u, th = sa_u, sa_t
-        else:
-            if sb_g >= big:
-                break
-            u, th = sb_u, sb_t
+    for c in range(nref):
+        if nfound >= NCONT or out[cb + 3 * c] >= margin:
+            break
+        u = out[cb + 3 * c + 1]
+        th = out[cb + 3 * c + 2]
         if _write_contact(u, th, nfound, margin, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22,
                           P, WT, RT, out):
             nfound += 1
-    for k in range(nfound, 2):
+    for k in range(nfound, NCONT):
         for j in range(ND):
             out[k * ND + j] = 0.0
     return nfound
@@ -787,9 +804,8 @@ def contact_points_cached(px, py, pz, rx, ry, rz, P, WT, RT, out, cache):
             and abs(pz - cache[3]) < CACHE_DPOS and abs(R01 - cache[4]) < CACHE_DROT
             and abs(R21 - cache[5]) < CACHE_DROT):
         ns = int(cache[6])
-        ga = 1e30
-        gb = 1e30
-        ua = ta = ub = tb = 0.0
+        cb = (NCONT - 1) * ND
+        nref = 0
         good = True
         for k in range(ns):
             ok, u, th = _refine(cache[o_s + 2 * k], cache[o_s + 1 + 2 * k], px, py, pz, R00, R01, R02,
@@ -808,24 +824,20 @@ def contact_points_cached(px, py, pz, rx, ry, rz, P, WT, RT, out, cache):
                 break
             cache[o_s + 2 * k] = u
             cache[o_s + 1 + 2 * k] = th
-            if g < ga:
-                gb, ub, tb = ga, ua, ta
-                ga, ua, ta = g, u, th
-            elif g < gb:
-                gb, ub, tb = g, u, th
+            kk = nref
+            while kk > 0 and out[cb + 3 * (kk - 1)] > g:
+                out[cb + 3 * kk] = out[cb + 3 * (kk - 1)]
+                out[cb + 3 * kk + 1] = out[cb + 3 * (kk - 1) + 1]
+                out[cb + 3 * kk + 2] = out[cb + 3 * (kk - 1) + 2]
+                kk -= 1
+            out[cb + 3 * kk] = g
+            out[cb + 3 * kk + 1] = u
+            out[cb + 3 * kk + 2] = th
+            nref += 1
         if good:
             cache[1] += 1.0
-            nfound = 0
-            if ga < 0.0 and _write_contact(ua, ta, 0, 0.0, px, py, pz, R00, R01, R02, R10, R11, R12,
-                                           R20, R21, R22, P, WT, RT, out):
-                nfound = 1
-                if gb < 0.0 and _write_contact(ub, tb, 1, 0.0, px, py, pz, R00, R01, R02, R10, R11, R12,
-                                               R20, R21, R22, P, WT, RT, out):
-                    nfound = 2
-            for k in range(nfound, 2):
-                for j in range(ND):
-                    out[k * ND + j] = 0.0
-            return nfound
+            return _write_sorted(nref, cb, 0.0, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22,
+                                 P, WT, RT, out)
     # full scan with the wide margin: contacts and near contacts become the seeds
     ns = _detect(px, py, pz, rx, ry, rz, P, WT, RT, CACHE_MARGIN, out, cache[6:o_u0])
     cache[0] = 1.0
@@ -841,7 +853,7 @@ def contact_points_cached(px, py, pz, rx, ry, rz, P, WT, RT, out, cache):
     for k in range(ns):
         if out[k * ND + 12] < 0.0:
             nfound += 1
-    for k in range(nfound, 2):
+    for k in range(nfound, NCONT):
         for j in range(ND):
             out[k * ND + j] = 0.0
     return nfound
@@ -867,8 +879,8 @@ def wheel_roller_kernel(px, py, pz, rx, ry, rz, vx, vy, vz, wbx, wby, wbz, theta
     (N m, body frame), torque on the roller about +y (N m).
     """
     buf = out
-    if out.shape[0] < 2 * ND:
-        buf = np.empty(2 * ND)
+    if out.shape[0] < DIAG_SIZE:
+        buf = np.empty(DIAG_SIZE)
     n = contact_points(px, py, pz, rx, ry, rz, P, WT, RT, 0.0, buf)
     return _contact_forces(n, buf, px, py, pz, rx, ry, rz, vx, vy, vz, wbx, wby, wbz, omega_r, P, KT)
 
@@ -940,7 +952,13 @@ def _contact_forces(n, buf, px, py, pz, rx, ry, rz, vx, vy, vz, wbx, wby, wbz, o
         rely = vwy
         relz = vwz - vrz
         ddelta = -(relx * nx + rely * ny + relz * nz)
-        N = Ne + P[I_DAMP] * ddelta
+        # the damping fades in over the first DAMPING_RAMP of approach (smoothstep): a contact
+        # closing at speed starts from N = 0 (docs/contact.md "Flange contact")
+        cd = P[I_DAMP]
+        if delta < DAMPING_RAMP:
+            x = delta / DAMPING_RAMP
+            cd *= x * x * (3.0 - 2.0 * x) if x > 0.0 else 0.0
+        N = Ne + cd * ddelta
         if N < 0.0:
             N = 0.0
         V = abs((vx - vrx) * t1x + (vz - vrz) * t1z)
@@ -1018,3 +1036,36 @@ def make_force_user_function(pair: WheelRollerPair, reference=(0.0,) * 7, diagno
                            P, WT, RT, KT, out))
 
     return force_user_function
+
+
+def tread_free_play(left: WheelRollerPair, right: WheelRollerPair, angle_max: float = math.radians(15.0),
+                    y_max: float = 0.02, step: float = 2.0e-5) -> tuple[float, float]:
+    """Lateral free play of a level wheelset (m): the largest shifts to the left (+) and to the
+    right (returned as a positive number) at which the touching points of both wheels still have
+    contact angles below ``angle_max`` (15 deg: on the tread or the lowest flange root).
+
+    The level wheelset is shifted in ``step`` from the centre until the contact angle of the
+    touching point of either wheel exceeds ``angle_max`` (the flange root or the flange takes
+    over). A wheelset placed beyond it starts with its flange inside the roller: S1002 on the
+    60E1 1:20 roller has 6.08 mm (the contact jumps from 6.5 deg to 24 deg there and to 70 deg
+    at 6.37 mm, docs/contact.md); pushing the wheelset further needs a lateral force of the
+    order of the wheel load times tan(angle_max).
+    """
+    out = []
+    for sign in (1.0, -1.0):
+        y_ok = 0.0
+        n = int(round(y_max / step))
+        for k in range(n + 1):
+            y = sign * k * step
+            flange = False
+            for pair in (left, right):
+                c = pair.contacts([pair.origin[0], pair.origin[1] + y, pair.origin[2]], [0.0, 0.0, 0.0],
+                                  margin=1.0)
+                if not c or abs(c[0]["contact_angle"]) > angle_max:
+                    flange = True
+                    break
+            if flange:
+                break
+            y_ok = k * step
+        out.append(y_ok)
+    return out[0], out[1]
