@@ -30,11 +30,11 @@ from dataclasses import dataclass
 from numba import njit
 
 from .contact.polach import polach_longitudinal
-from .params import ParameterError, param
+from .params import ParameterError, Validated, param
 
 
 @dataclass(frozen=True)
-class AdhesionParams:
+class AdhesionParams(Validated):
     """Virtual-track adhesion: levels, recovery constant and the Polach creep-curve shape."""
 
     mu_c: float = param(0.08, ge=0.0, le=1.0, doc="degraded (simulated) adhesion coefficient mu_d = mu_c")

@@ -1,13 +1,234 @@
-"""Command line: ``cdso-twin run | check | study | report | contact-geometry``."""
+"""Command line: ``cdso-twin run | check | study | report | render | contact-geometry``.
+
+Error behaviour (every command; reference in docs/cli.md): a user error (a bad file, key, value,
+option or output path) is reported as ONE line ``error: ...`` on stderr naming the file or option
+and the reason, exit code 2, and nothing is run or written; every output path is checked before
+anything runs (:mod:`cdso_twin.paths`). Ctrl-C gives one line ``interrupted ...`` and exit code
+130, with no partial result file. Notices (``notice: ...``, one line each on stderr) never stop
+a command.
+"""
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from .contact.profiles import ProfileError
 from .params import ParameterError
+from .paths import check_output_dir, check_output_file, default_output
+
+#: top-level keys that make a TOML file a study rather than a scenario
+STUDY_KEYS = ("case", "grid", "monte_carlo")
+
+#: exit codes of ``run`` (and, where they apply, of the other commands)
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_NOT_VALID, EXIT_TRIPPED, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
+
+RUN_EPILOG = """\
+exit codes:
+  0    completed, and the HIL validity verdict is valid
+  1    failed: diverged, did not stop within test.max_time_s, or a device under test failed
+       (the run file is written, with status and error)
+  2    user error: bad scenario, key, value, option or output path (nothing run or written)
+  3    completed, but the HIL validity verdict is degraded or invalid (the run file is written)
+  4    tripped by the rig safety supervisor (the run file is written)
+  130  interrupted (Ctrl-C): nothing written
+
+Errors are one line 'error: ...' on stderr; notices are lines 'notice: ...' on stderr."""
+
+STUDY_EPILOG = """\
+exit codes:
+  0    every case completed and valid
+  1    some case failed
+  2    user error: bad study file, case, option or output folder (nothing run or written)
+  3    every case completed, but some are not valid (degraded, invalid) or were tripped
+  130  interrupted (Ctrl-C): the completed cases are kept; continue with --resume"""
+
+
+# ------------------------------------------------------------------------------- helpers
+
+
+def notice(text: str) -> None:
+    """One notice line on stderr (never stops the command)."""
+    text = " ".join(str(text).split())
+    print(text if text.startswith("notice: ") else f"notice: {text}", file=sys.stderr, flush=True)
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+def check_utf8(path: str | Path) -> None:
+    """Refuse a text input file that is not valid UTF-8 (an unreadable file is left to read_toml)."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError:
+        return
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise ParameterError(str(p), "", f"not valid UTF-8 (byte 0x{data[exc.start]:02x} on line {line}): "
+                                         "save the file as UTF-8") from None
+
+
+def read_input(path: str | Path, overrides: list[str] | None = None) -> dict:
+    """Read a scenario or study file for a first look: UTF-8 checked (with the parameter-set files
+    and the base scenario it names), TOML parsed. Full validation is load_scenario / load_study."""
+    from .params import apply_overrides, read_toml
+    from .scenario import resolve_model_path
+
+    path = Path(path)
+    check_utf8(path)
+    data = read_toml(path)
+    files = []
+    if isinstance(data.get("scenario"), str) and any(k in data for k in STUDY_KEYS):
+        base = path.parent / data["scenario"]
+        check_utf8(base)
+        try:
+            files.append((read_toml(base), base.parent))
+        except ParameterError:
+            pass                                    # load_study reports it
+    else:
+        try:
+            files.append((apply_overrides(data, overrides) if overrides else data, path.parent))
+        except ParameterError:
+            files.append((data, path.parent))       # load_scenario reports the bad --set
+    for d, folder in files:
+        models = d.get("models", {})
+        if isinstance(models, dict):
+            for ref in models.values():
+                if isinstance(ref, str):
+                    check_utf8(resolve_model_path(ref, folder))
+    return data
+
+
+def is_study(data: dict) -> bool:
+    return any(k in data for k in STUDY_KEYS)
+
+
+def _check_scenario_file(path: str, overrides: list[str]) -> None:
+    """A scenario argument: UTF-8, TOML, and not a study file."""
+    data = read_input(path, overrides)
+    if is_study(data):
+        raise ParameterError(str(path), "", "is a study file ([[case]], [grid] or [monte_carlo]): "
+                                            "use 'cdso-twin study FILE'")
+
+
+def _scenario_notices(sc, plant: str) -> list[str]:
+    from . import scenario as scenario_module
+    fn = getattr(scenario_module, "scenario_notices", None)
+    return [str(n) for n in fn(sc, plant)] if fn is not None else []
+
+
+class InterruptGuard:
+    """SIGINT during a run asks the HIL loop to stop at its next tick (``hil.request_interrupt``);
+    a second Ctrl-C (or a loop without that hook) raises KeyboardInterrupt as usual."""
+
+    def __init__(self):
+        from . import hil
+        self._hil = hil
+        self._request = getattr(hil, "request_interrupt", None)
+        self.interrupted = False
+        self._old = None
+
+    def _handler(self, signum, frame):
+        first = not self.interrupted
+        self.interrupted = True
+        if first and self._request is not None:
+            self._request()
+            return
+        raise KeyboardInterrupt
+
+    def check(self) -> None:
+        """Raise KeyboardInterrupt if a Ctrl-C came (for a command that writes after a run)."""
+        if self.interrupted:
+            raise KeyboardInterrupt
+
+    def __enter__(self) -> "InterruptGuard":
+        clear = getattr(self._hil, "clear_interrupt", None)
+        if clear is not None:
+            clear()
+        # (not in a thread, and not where SIGINT is ignored: a background job of a script)
+        if (threading.current_thread() is threading.main_thread()
+                and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN):
+            self._old = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+            self._old = None
+        clear = getattr(self._hil, "clear_interrupt", None)
+        if clear is not None:
+            clear()
+
+
+def _interrupt_message(res) -> str:
+    if res is not None and getattr(res, "status", "") == "interrupted" and getattr(res, "error", ""):
+        msg = res.error
+    else:
+        t = None
+        try:
+            ts = res.signals["t"]
+            t = float(ts[-1]) if len(ts) else None
+        except (AttributeError, KeyError, TypeError, IndexError):
+            pass
+        msg = f"interrupted at t = {t:.3f} s" if t is not None else "interrupted"
+    return f"{' '.join(msg.split())} (nothing written)"
+
+
+def run_exit_code(res) -> int:
+    """Exit code of ``run`` for a RunResult (see RUN_EPILOG)."""
+    status = getattr(res, "status", "failed")
+    if status == "interrupted":
+        return EXIT_INTERRUPTED
+    if status == "tripped" or getattr(res, "tripped", False):
+        return EXIT_TRIPPED
+    if status != "completed":
+        return EXIT_FAILED
+    return EXIT_OK if (getattr(res, "validity", "valid") or "valid") == "valid" else EXIT_NOT_VALID
+
+
+def study_exit_code(summary: dict) -> int:
+    """Exit code of ``study`` from the counts of its index (:func:`summarize_study`; STUDY_EPILOG)."""
+    status = summary.get("status", {})
+    if summary.get("not_run") or any(n for k, n in status.items() if k not in ("completed", "tripped")):
+        return EXIT_FAILED
+    validity = summary.get("validity", {})
+    if status.get("tripped") or validity.get("degraded") or validity.get("invalid"):
+        return EXIT_NOT_VALID
+    return EXIT_OK
+
+
+def summarize_study(index: Path) -> tuple[dict, str]:
+    """(counts, one summary line) of a study index: cdso_twin.study.summarize_index and
+    format_index_summary where they exist, else the same counts from read_index."""
+    from . import study as study_module
+    summarize = getattr(study_module, "summarize_index", None)
+    if summarize is not None:
+        s = summarize(index)
+        fmt = getattr(study_module, "format_index_summary", None)
+        line = fmt(s) if fmt is not None else f"{s['study']}: {s['completed']}/{s['cases']} cases completed"
+        return s, line
+    idx = study_module.read_index(index)
+    status: dict[str, int] = {}
+    validity: dict[str, int] = {}
+    for r in idx["cases"]:
+        status[r["status"]] = status.get(r["status"], 0) + 1
+        v = r.get("validity") or "not evaluated"
+        validity[v] = validity.get(v, 0) + 1
+    n = len(idx.get("case_order", idx["cases"]))
+    s = {"study": idx["study"], "cases": n, "not_run": n - len(idx["cases"]),
+         "completed": status.get("completed", 0), "status": status, "validity": validity}
+    others = ", ".join(f"{k} {v}" for k, v in sorted(status.items()) if k != "completed")
+    return s, f"{s['study']}: {s['completed']}/{n} cases completed" + (f" ({others})" if others else "")
+
+
+# ------------------------------------------------------------------------------- commands
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -15,71 +236,168 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .output import format_summary, write_figures, write_run
     from .scenario import load_scenario
 
+    _check_scenario_file(args.scenario, args.set)
     sc = load_scenario(args.scenario, args.set)            # validated before anything runs
-    out = Path(args.out) if args.out else Path("results") / f"{sc.name}.h5"
-    if out.suffix != ".h5":
-        raise ParameterError("--out", str(out), "the output file must end in .h5")
+    out = Path(args.out) if args.out else default_output("results", sc.name, ".h5", sc.path)
+    check_output_file(out, (".h5",))
+    for n in _scenario_notices(sc, args.plant):
+        notice(n)
     loop = HILLoop(sc, plant=args.plant)
-    res = loop.run(progress=not args.no_progress)
-    write_run(out, res)
-    figs = write_figures(out, res) if (sc.spec.output.plots and not args.no_plots) else []
+    with InterruptGuard() as guard:
+        res = loop.run(progress=not args.no_progress)
+    if guard.interrupted or res.status == "interrupted":
+        print(_interrupt_message(res), file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if out.is_file():
+        notice(f"replacing {out}")
+    write_run(out, res)                  # atomic: a Ctrl-C here leaves no file (and no .tmp)
+    try:
+        figs = write_figures(out, res) if (sc.spec.output.plots and not args.no_plots) else []
+    except KeyboardInterrupt:
+        print(f"interrupted while writing the figures: the run file {out} is complete, "
+              "the figures may not be", file=sys.stderr)
+        return EXIT_INTERRUPTED
     print(f"{sc.name} on the {args.plant} plant -> {out}")
-    print(format_summary(res.summary, res.status, res.error))
+    print(format_summary(res.summary, res.status, res.error, validity=res.validity, reasons=res.validity_reasons,
+                         events=res.events, not_monitored=res.not_monitored))
     for f in figs:
         print(f"  figure: {f}")
-    return 0 if res.status == "completed" else 1
+    return run_exit_code(res)
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from .params import read_toml
     from .scenario import load_scenario
 
-    if "case" in read_toml(args.scenario) or "grid" in read_toml(args.scenario):
+    data = read_input(args.scenario, args.set)
+    if is_study(data):
         from .study import load_study
+        if args.set:
+            notice(f"--set is ignored for a study file ({', '.join(args.set)}): "
+                   "put the keys in the study's cases or in its base scenario")
         study = load_study(args.scenario)
         print(f"{args.scenario}: OK (study '{study.name}', {len(study.cases)} cases, plant {study.header.plant})")
         return 0
     sc = load_scenario(args.scenario, args.set)
+    for n in _scenario_notices(sc, args.plant):
+        notice(n)
     print(f"{args.scenario}: OK (scenario '{sc.name}', parameter sets: "
           + ", ".join(f"{k}={v}" for k, v in sc.sources.items()) + ")")
     return 0
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
-    from .study import load_study, make_executor, read_index, run_study
+    from .study import check_study_folder, load_study, make_executor, read_index, run_study
 
+    if args.workers is not None and args.workers < 1:
+        raise ParameterError("--workers", str(args.workers), "must be at least 1 (the number of worker processes)")
+    data = read_input(args.study)
+    if not is_study(data) and "scenario" not in data:
+        raise ParameterError(str(args.study), "", "is a scenario: use 'cdso-twin run FILE'")
     study = load_study(args.study)                          # every case validated first
-    out = Path(args.out) if args.out else Path("results") / study.name
+    out = Path(args.out) if args.out else default_output("results", study.name, "", study.path)
+    check_output_dir(out)
+    index_path = out / "index.h5"
+    if index_path.is_dir():
+        raise ParameterError("--out", str(out), f"'{index_path}' is a folder, not a study index")
+    if index_path.exists():
+        check_study_folder(study, out, args.resume)         # another study's folder, or no --resume
+        try:
+            read_index(index_path)
+        except Exception as exc:   # noqa: BLE001 -- any unreadable index is a user error here
+            raise ParameterError(str(index_path), "", f"cannot be resumed: not a readable study index "
+                                                      f"({type(exc).__name__}: {_one_line(exc)})") from None
     executor = None if args.executor == "local" else make_executor(args.executor, args.workers)
     try:
         index = run_study(study, out, executor=executor, workers=args.workers, resume=args.resume,
                           progress=not args.no_progress)
+    except KeyboardInterrupt:
+        kept = (f": the completed cases are kept in {out} (continue with --resume)" if index_path.exists()
+                else " (nothing written)")
+        print(f"interrupted{kept}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     finally:
         if executor is not None:
             executor.shutdown(wait=True)
-    recs = read_index(index)["cases"]
-    n_ok = sum(r["status"] == "completed" for r in recs)
-    print(f"{study.name}: {n_ok}/{len(recs)} cases completed -> {index}")
-    return 0 if n_ok == len(recs) else 1
+    summary, line = summarize_study(index)
+    print(f"{line} -> {index}")
+    return study_exit_code(summary)
+
+
+def _hdf5_kind(path: Path) -> str:
+    """'study' (an index: attr case_order) or 'run' (a run file: group /signals); else a user error."""
+    import h5py
+
+    try:
+        ok = h5py.is_hdf5(path)
+    except OSError as exc:
+        raise ParameterError(str(path), "", f"cannot read file ({exc.strerror or exc})") from None
+    if not ok:
+        raise ParameterError(str(path), "", "not an HDF5 file (report takes a study index.h5 or a run file .h5)")
+    try:
+        with h5py.File(path, "r") as f:
+            if "case_order" in f.attrs:
+                return "study"
+            if "signals" in f and isinstance(f["signals"], h5py.Group):
+                return "run"
+    except OSError as exc:
+        raise ParameterError(str(path), "", f"cannot read the HDF5 file ({_one_line(exc)})") from None
+    raise ParameterError(str(path), "", "neither a study index (attribute case_order) nor a run file "
+                                        "(group /signals)")
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
     from .report import write_report
+    from .study import read_index
 
-    index = Path(args.index)
-    if index.is_dir():
-        index = index / "index.h5"
-    if not index.is_file():
-        raise ParameterError(str(index), "", "no study index here")
-    for f in write_report(index, args.out):
+    src = Path(args.index)
+    if src.is_dir():
+        if not (src / "index.h5").is_file():
+            raise ParameterError(str(src), "", "no study index (index.h5) in this folder")
+        src = src / "index.h5"
+    elif not src.exists():
+        raise ParameterError(str(src), "", "no such file")
+    kind = _hdf5_kind(src)
+    check_output_dir(Path(args.out) if args.out else src.parent)
+    if kind == "run":
+        try:
+            from .run_report import write_run_report
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__package__}.run_report":
+                raise
+            raise ParameterError(str(src), "", "is a run file, and this version has no run report: "
+                                               "report takes a study index.h5") from None
+        files = write_run_report(src, args.out)
+    else:
+        try:
+            read_index(src)
+        except Exception as exc:   # noqa: BLE001 -- a damaged index is a user error here
+            raise ParameterError(str(src), "", f"not a readable study index ({type(exc).__name__}: "
+                                               f"{_one_line(exc)})") from None
+        files = write_report(src, args.out)
+    for f in files:
         print(f)
     return 0
 
 
+# ------------------------------------------------------------------------------- parser
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2): 'error: cdso-twin run: ...'."""
+
+    def error(self, message):
+        self.exit(EXIT_USAGE, f"error: {self.prog}: {' '.join(message.split())} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="cdso-twin", description="Digital twin of the CDSO roller rig (HIL WSP testing)")
+    p = _Parser(prog="cdso-twin", description="Digital twin of the CDSO roller rig (HIL WSP testing)",
+                epilog="Reference of every command, option and exit code: docs/cli.md")
     sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("run", help="run a scenario (a braking test) and write results/<name>.h5 with figures")
+    r = sub.add_parser("run", help="run a scenario (a braking test) and write results/<name>.h5 with figures",
+                       description="Run a scenario (a braking test) on the chosen plant and write the run file "
+                                   "(results/<name>.h5) and its figures. Every key and every output path is "
+                                   "checked before anything runs.",
+                       epilog=RUN_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     r.add_argument("scenario", help="scenario TOML file, e.g. scenarios/nominal_braking.toml")
     r.add_argument("--plant", default="3d", choices=["3d", "reduced"],
                    help="roller-rig plant model: 3d (Exudyn multibody rig and E464) or reduced "
@@ -90,21 +408,32 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--no-plots", action="store_true", help="do not write the PNG figures")
     r.set_defaults(func=_cmd_run)
-    c = sub.add_parser("check", help="validate a scenario or a study file without running it")
-    c.add_argument("scenario")
-    c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    c = sub.add_parser("check", help="validate a scenario or a study file without running it",
+                       description="Validate a scenario or a study file (every key, every case) without "
+                                   "running it. Exit code 0 valid, 2 not.")
+    c.add_argument("scenario", help="scenario or study TOML file")
+    c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key (ignored, with a notice, for a study file)")
+    c.add_argument("--plant", default="3d", choices=["3d", "reduced"],
+                   help="plant the notices refer to (keys a plant does not model, ...), default 3d")
     c.set_defaults(func=_cmd_check)
-    st = sub.add_parser("study", help="run every case of a study file in parallel (one HDF5 file per case)")
+    st = sub.add_parser("study", help="run every case of a study file in parallel (one HDF5 file per case)",
+                        description="Run every case of a study file in parallel: one run file per case and "
+                                    "an index (index.h5) in the output folder.",
+                        epilog=STUDY_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     st.add_argument("study", help="study TOML file, e.g. scenarios/robustness_table2.toml")
-    st.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
+    st.add_argument("--workers", type=int, default=None,
+                    help="worker processes, at least 1 (default: one per core)")
     st.add_argument("--executor", default="local", help="local (process pool), dask://HOST:PORT or mpi")
     st.add_argument("--resume", action="store_true", help="keep the completed cases, run the others")
     st.add_argument("--out", help="output folder (default results/<study name>/)")
-    st.add_argument("--no-progress", action="store_true")
+    st.add_argument("--no-progress", action="store_true", help="no progress bar")
     st.set_defaults(func=_cmd_study)
-    rp = sub.add_parser("report", help="tables and bar charts (paper Figs. 8, 9) from a study index")
-    rp.add_argument("index", help="index.h5 of a study (or its folder)")
-    rp.add_argument("--out", help="output folder (default: beside the index)")
+    rp = sub.add_parser("report", help="report of a study index (paper Figs. 8, 9) or of a run file",
+                        description="Tables and bar charts from a study index (paper Figs. 8, 9), or the "
+                                    "report of a single run file.")
+    rp.add_argument("index", help="index.h5 of a study (or its folder), or a run file .h5")
+    rp.add_argument("--out", help="output folder (default: beside the input file)")
     rp.set_defaults(func=_cmd_report)
     from .contact.report import add_parser as add_contact_geometry
     from .render import add_parser as add_render
@@ -114,12 +443,31 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
     try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:                     # --help (0) or a one-line usage error (2)
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else EXIT_USAGE)
+    try:
+        if args.command == "render":
+            _check_scenario_file(args.scenario, args.set)
+            with InterruptGuard() as guard:       # the render's run stops at the next tick
+                args.interrupt_check = guard.check
+                return args.func(args)
         return args.func(args)
     except (ParameterError, ProfileError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_USAGE
+    except UnicodeDecodeError as exc:
+        print(f"error: a file is not valid UTF-8 ({_one_line(exc)})", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except OSError as exc:                        # after the checks: disk full, file vanished, ...
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"error: {where}{exc.strerror or _one_line(exc)}", file=sys.stderr)
+        return EXIT_FAILED
 
 
 if __name__ == "__main__":

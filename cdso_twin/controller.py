@@ -28,11 +28,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .params import param
+from .params import Validated, param
 
 
 @dataclass(frozen=True)
-class ControllerParams:
+class ControllerParams(Validated):
     """Sliding-mode controller tuning (paper Table 2, nominal)."""
 
     k_Nm: float = param(2.0e4, unit="N m", ge=0.0, doc="gain k of the discontinuous part")

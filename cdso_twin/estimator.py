@@ -27,19 +27,23 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .params import param
+from .params import Validated, param
 
 
 @dataclass(frozen=True)
-class SensorParams:
+class SensorParams(Validated):
     """Roller-rig sensors."""
 
     encoder_bits: int = param(24, ge=8, le=32, doc="absolute encoder resolution (bits per revolution)")
     load_cell_noise_N: float = param(50.0, unit="N", ge=0.0, doc="load-cell noise, standard deviation per axis")
+    load_cell_range_x_N: float = param(1.0e5, unit="N", gt=0.0,
+                                       doc="measuring range of a load cell, longitudinal (+-)")
+    load_cell_range_z_N: float = param(2.5e5, unit="N", gt=0.0,
+                                       doc="measuring range of a load cell, vertical (+-)")
 
 
 @dataclass(frozen=True)
-class EstimatorParams:
+class EstimatorParams(Validated):
     """Torque estimator (paper Table 2: cut-off frequency 1 kHz nominal)."""
 
     cutoff_hz: float = param(1000.0, unit="Hz", gt=0.0, doc="cut-off of the derivative filter (Table 2)")

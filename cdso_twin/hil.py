@@ -37,11 +37,30 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import validity as _validity
 from .controller import RollerControllers
 from .estimator import RigSensors, TorqueEstimator
+from .safety import Supervisor
 from .scenario import Scenario
 from .vehicle import G_ACC, VirtualVehicle
 from .wsp import WSP
+
+#: run statuses: the run reached standstill / stopped with an error / was stopped by the rig safety
+#: supervisor (a controlled stop) / was interrupted by the user (Ctrl-C)
+STATUSES = ("completed", "failed", "tripped", "interrupted")
+
+_interrupt = [False]
+
+
+def request_interrupt() -> None:
+    """Ask a running :meth:`HILLoop.run` to stop at its next tick (status "interrupted"); safe to
+    call from a signal handler."""
+    _interrupt[0] = True
+
+
+def clear_interrupt() -> None:
+    """Forget a pending :func:`request_interrupt` (a run also forgets it when it ends)."""
+    _interrupt[0] = False
 
 
 class SimulationDiverged(RuntimeError):
@@ -113,7 +132,14 @@ class Recorder:
 
 @dataclass
 class RunResult:
-    """Signals, summary and status of one run."""
+    """Signals, summary, status, HIL validity verdict and safety events of one run.
+
+    ``status`` says whether the run finished (:data:`STATUSES`); ``validity`` whether the rig still
+    reproduced the virtual vehicle (cdso_twin.validity: "valid", "degraded", "invalid"), with
+    ``validity_reasons`` and every criterion's value in ``validity_criteria``; ``events`` holds
+    the supervisor's warn and trip events (cdso_twin.safety.EVENT_DTYPE rows), ``monitored`` and
+    ``not_monitored`` its monitors on this plant.
+    """
 
     scenario: Scenario
     plant: str
@@ -122,7 +148,14 @@ class RunResult:
     status: str = "completed"
     error: str = ""
     wall_time_s: float = 0.0
-    extra: dict = field(default_factory=dict)
+    validity: str = ""
+    validity_reasons: list[str] = field(default_factory=list)
+    validity_criteria: dict = field(default_factory=dict)
+    events: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    monitored: list[str] = field(default_factory=list)
+    not_monitored: list[str] = field(default_factory=list)
+    #: signal name -> (unit, columns, description) of every recorded signal (the plant's included)
+    signal_info: dict = field(default_factory=dict)
 
 
 def make_plant(sc: Scenario, kind: str):
@@ -163,8 +196,11 @@ class HILLoop:
         self.controllers = RollerControllers(sc.controller, veh.J_w_kgm2, rig.J_roller, rig.r_r_m,
                                              veh.r_w_m, rig.T_nom_Nm, rig.omega_base_rad_s,
                                              rig.omega_max_rad_s)
+        self.supervisor = Supervisor(sc.safety, plant, dt, rig, veh.r_w_m, rig.r_r_m)
+        self.supervisor.set_static_wheel_load(self.plant.static_wheel_load)
         self.C_demand = np.zeros(4)
         self._brake_start = sc.spec.test.brake_start_s
+        self._ran = False
         # latched outputs L_{k-1}
         self.L = {name: np.zeros(n) for name, n in (
             ("C", 4), ("omega_w", 4), ("C_s", 4), ("C_hat_s", 4), ("T_sim", 4), ("omega_ws", 4),
@@ -224,7 +260,14 @@ class HILLoop:
         L["N_mis"][:] = sens.N_mis
 
     def run(self, progress: bool = True, wall_time_limit_s: float | None = None) -> RunResult:
-        """Run the test to standstill; a run beyond ``wall_time_limit_s`` (s) stops as failed."""
+        """Run the test to standstill; a run beyond ``wall_time_limit_s`` (s) stops as failed.
+
+        A loop runs once: its plant and blocks end in the state the run left them, so a second
+        call raises RuntimeError (build a new HILLoop for another run).
+        """
+        if self._ran:
+            raise RuntimeError("this HILLoop has run already; build a new one for another run")
+        self._ran = True
         sc, spec = self.sc, self.sc.spec
         test = spec.test
         dt = sc.dt
@@ -232,11 +275,22 @@ class HILLoop:
         rec = Recorder(self.signals)
         C_brake = -1e3 * test.brake_torque_kNm
         stop_v = test.stop_speed_kmh / 3.6
-        veh, pl, L = self.vehicle, self.plant, self.L
-        self._initialise(C_brake)
-        state = {"k": 0, "status": "running", "error": "", "t_stop": math.nan, "x_stop": math.nan}
+        veh, pl, L, sup = self.vehicle, self.plant, self.L, self.supervisor
+        state = {"k": 0, "status": "running", "error": "", "t_stop": math.nan, "x_stop": math.nan,
+                 "t_hil_end": math.nan}
+        try:
+            self._initialise(C_brake)
+        except RuntimeError as exc:             # the solver gave up while the vehicle settled
+            state["status"] = "failed"
+            state["error"] = f"simulation diverged while the vehicle settled on the rig (before t = 0): {exc}"
         bar = _progress(progress, test.speed_kmh - test.stop_speed_kmh, sc.name)
         omega_limit = 1.5 * sc.rig.omega_max_rad_s
+        stop = _ControlledStop(sc, pl)
+        no_brake = np.zeros(4)
+        supervise = pl.supervise
+        work, lim = sup.work, sup.lim
+        interrupt = _interrupt
+        t_max = test.max_time_s - 0.5 * dt
 
         t_start = time.perf_counter()
         limit = wall_time_limit_s
@@ -247,7 +301,17 @@ class HILLoop:
                 state["status"] = "failed"
                 state["error"] = f"wall-time limit of {limit:g} s exceeded at t = {t:.3f} s (simulated)"
                 return False
+            if interrupt[0]:
+                state["status"], state["error"] = "interrupted", f"interrupted at t = {t:.3f} s"
+                return False
             pl.measure()                                   # 1. sample the plant (state at t_k)
+            if stop.active:                                # after a trip: the rig's controlled stop
+                pl.actuate(stop.command(t), no_brake)
+                self._record(rec, t)
+                state["k"] = k + 1
+                return stop.go_on(t, stop_v)
+            if t > t_max:                                  # not stopped in time: failed (below)
+                return False
             self.advance_blocks(t, C_brake)                # 2.-3. blocks on L_{k-1}, latch L_k
             pl.actuate(L["u"], L["C_s"])                   # 3. actuate over [t_k, t_k+1]
             recorded = k % record_every == 0
@@ -263,8 +327,20 @@ class HILLoop:
                 if not recorded:
                     self._record(rec, t)
                 return False
+            if supervise(work, lim, sup.consts, dt):       # the rig safety supervisor (one numba call)
+                sup.log(t)
+                if sup.trip is not None:
+                    _, m, _, value, lim_v, unit, place = sup.trip
+                    state["status"], state["t_hil_end"] = "tripped", t
+                    state["error"] = (f"tripped by {m} at t = {t:.3f} s: {value:.4g} > {lim_v:.4g} "
+                                      f"({unit}) at {place}")
+                    if not recorded:
+                        self._record(rec, t)
+                    stop.start(t, pl.omega_r)
+                    return True
             if v <= stop_v:
                 state["status"], state["t_stop"], state["x_stop"] = "completed", t, veh.x
+                state["t_hil_end"] = t
                 if not recorded:
                     self._record(rec, t)
                 return False
@@ -272,23 +348,43 @@ class HILLoop:
 
         t0 = time.perf_counter()
         try:
-            pl.run(tick, test.max_time_s)
+            if state["status"] == "running":
+                pl.run(tick, test.max_time_s + (sc.safety.stop_max_s if sc.safety.enabled else 0.0))
         except RuntimeError as exc:             # the plant's solver gave up: a diverged run
-            state["status"], state["error"] = "failed", f"simulation diverged: {exc}"
+            if state["status"] != "tripped":
+                state["status"], state["error"] = "failed", f"simulation diverged: {exc}"
         finally:
             if bar is not None:
                 bar.close()
+            interrupt[0] = False
         wall = time.perf_counter() - t0
         if state["status"] == "running":
             state["status"] = "failed"
             state["error"] = (f"the vehicle did not stop within test.max_time_s = {test.max_time_s:g} s "
                               f"(speed {veh.v * 3.6:.2f} km/h)")
         signals = rec.arrays()
-        summary = summarize(signals, sc, state["t_stop"], state["x_stop"])
+        t_rec = signals["t"]
+        t_hil_end = state["t_hil_end"]
+        if math.isnan(t_hil_end):
+            t_hil_end = float(t_rec[-1]) if len(t_rec) else 0.0
+        summary = summarize(signals, sc, state["t_stop"], state["x_stop"], t_hil_end)
         summary["wall_time_s"] = wall
-        summary["real_time_factor"] = wall / max(signals["t"][-1], dt) if len(signals["t"]) else math.nan
-        res = RunResult(sc, self.plant_kind, signals, summary, state["status"], state["error"], wall)
-        return res
+        summary["real_time_factor"] = wall / max(t_rec[-1], dt) if len(t_rec) else math.nan
+        verdict = _validity.evaluate(
+            signals, sc.validity, transient_s=test.transient_s, t_end=t_hil_end,
+            C_demand_Nm=C_brake, r_w=sc.vehicle.r_w_m, T_nom=sc.rig.T_nom_Nm,
+            omega_base=sc.rig.omega_base_rad_s, omega_max=sc.rig.omega_max_rad_s)
+        for key, c in verdict.criteria.items():
+            summary[f"validity_{key}"] = float(c["value"])
+        events = sup.events_array()
+        summary["n_warn_events"] = float(np.sum(events["level"] == b"warn")) if len(events) else 0.0
+        summary["n_trip_events"] = float(np.sum(events["level"] == b"trip")) if len(events) else 0.0
+        for m, v in sup.peaks().items():
+            summary[f"peak_{m}"] = v
+        return RunResult(sc, self.plant_kind, signals, summary, state["status"], state["error"], wall,
+                         validity=verdict.validity, validity_reasons=verdict.reasons,
+                         validity_criteria=verdict.criteria, events=events,
+                         monitored=list(sup.on), not_monitored=list(sup.off), signal_info=dict(self.signals))
 
     def _record(self, rec: Recorder, t: float) -> None:
         r = rec.row()
@@ -327,6 +423,38 @@ class HILLoop:
         pl.record(ch, r)
 
 
+class _ControlledStop:
+    """What the rig does after a trip: the HIL disengages, the brake is released and every roller
+    is ramped down at the supervisor's ``stop_deceleration_m_s2`` by a speed loop on its drive
+    (feed-forward of the ramp plus a proportional term), for at most ``stop_max_s``."""
+
+    K_P = 2.0 * math.pi * 5.0       # 1/s: 5 Hz speed loop, well inside the drive's bandwidth
+
+    def __init__(self, sc: Scenario, plant):
+        self.active = False
+        rig, veh = sc.rig, sc.vehicle
+        self.alpha = sc.safety.stop_deceleration_m_s2 / rig.r_r_m        # rad/s^2 of the roller
+        self.J = rig.J_roller + 0.5 * veh.J_w_kgm2 * (rig.r_r_m / veh.r_w_m) ** 2
+        self.t_max = sc.safety.stop_max_s
+        self.r_r = rig.r_r_m
+        self.pl = plant
+
+    def start(self, t: float, omega_r: np.ndarray) -> None:
+        self.active = True
+        self.t0 = t
+        self.omega0 = omega_r.copy()
+
+    def command(self, t: float) -> np.ndarray:
+        w0 = self.omega0
+        mag = np.maximum(np.abs(w0) - self.alpha * (t - self.t0), 0.0)
+        target = np.sign(w0) * mag
+        ff = np.where(mag > 0.0, -np.sign(w0) * self.J * self.alpha, 0.0)
+        return ff + self.K_P * self.J * (target - self.pl.omega_r)
+
+    def go_on(self, t: float, stop_v: float) -> bool:
+        return (t - self.t0 < self.t_max) and float(np.max(np.abs(self.pl.omega_r))) * self.r_r > stop_v
+
+
 def _disabled(p):
     import dataclasses
     return dataclasses.replace(p, enabled=False)
@@ -352,10 +480,14 @@ def _progress(enabled: bool, total: float, name: str):
                 bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} km/h braked [{elapsed}<{remaining}]")
 
 
-def summarize(s: dict[str, np.ndarray], sc: Scenario, t_stop: float, x_stop: float) -> dict[str, float]:
-    """Summary metrics of a run (see README, "Outputs")."""
+def summarize(s: dict[str, np.ndarray], sc: Scenario, t_stop: float, x_stop: float,
+              t_hil_end: float | None = None) -> dict[str, float]:
+    """Summary metrics of a run (see README, "Outputs"), over the HIL phase (up to t_hil_end: a
+    tripped run's controlled stop is not part of the test)."""
     t = s["t"]
     after = t >= sc.spec.test.transient_s
+    if t_hil_end is not None:
+        after &= t <= t_hil_end + 1e-12
     v0 = sc.spec.test.speed_kmh / 3.6
     out = {
         "stopping_distance_m": float(x_stop),

@@ -10,13 +10,21 @@ the file and the dotted key:
 - a value of the wrong type (an int is accepted where a float is expected, never a bool),
 - a value outside its range (negative mass, zero radius, ...) or not among its choices.
 
-Nothing is simulated before the whole tree has been checked.
+The same checks run whenever such a dataclass is constructed: every parameter dataclass inherits
+:class:`Validated`, whose ``__post_init__`` checks each field against its :func:`param` metadata
+and then calls the class's own cross-field check ``_check(source, prefix)``. So
+``dataclasses.replace(p, mu_c=-0.5)`` raises the same :class:`ParameterError` as a TOML file with
+that value (named ``AdhesionParams: 'mu_c': ...`` instead of ``file: 'adhesion.mu_c': ...``).
+
+Nothing is simulated before the whole tree has been checked (docs/parameters.md).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
+import numbers
 import tomllib
 import types
 import typing
@@ -64,31 +72,38 @@ def _check_range(value: float, meta: dict, source: str, key: str) -> None:
         raise ParameterError(source, key, f"must be <= {meta['le']}, got {value!r}")
 
 
+_SCALARS = (float, int, bool, str)
+
+
 def _convert(value: Any, tp: Any, meta: dict, source: str, key: str) -> Any:
-    origin = get_origin(tp)
-    if origin in (typing.Union, types.UnionType):
-        args = [a for a in get_args(tp) if a is not type(None)]
-        if value is None:
-            return None
-        return _convert(value, args[0], meta, source, key)
-    if dataclasses.is_dataclass(tp):
-        if not isinstance(value, dict):
-            raise ParameterError(source, key, f"must be a table (section), got {type(value).__name__}")
-        return from_mapping(tp, value, source, prefix=key)
-    if origin is tuple:
-        item_tp = get_args(tp)[0]
-        if not isinstance(value, (list, tuple)):
-            raise ParameterError(source, key, f"must be a list of {_type_name(item_tp)}, got {type(value).__name__}")
-        return tuple(_convert(v, item_tp, meta, source, f"{key}[{i}]") for i, v in enumerate(value))
+    if tp not in _SCALARS:
+        origin = get_origin(tp)
+        if origin in (typing.Union, types.UnionType):
+            args = [a for a in get_args(tp) if a is not type(None)]
+            if value is None:
+                return None
+            return _convert(value, args[0], meta, source, key)
+        if dataclasses.is_dataclass(tp):
+            if not isinstance(value, dict):
+                raise ParameterError(source, key, f"must be a table (section), got {type(value).__name__}")
+            return from_mapping(tp, value, source, prefix=key)
+        if origin is tuple:
+            item_tp = get_args(tp)[0]
+            if not isinstance(value, (list, tuple)):
+                raise ParameterError(source, key, f"must be a list of {_type_name(item_tp)}, got {type(value).__name__}")
+            return tuple(_convert(v, item_tp, meta, source, f"{key}[{i}]") for i, v in enumerate(value))
     if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ParameterError(source, key, f"must be a number, got {type(value).__name__} {value!r}")
-        value = float(value)
-        if value != value or value in (float("inf"), float("-inf")):
+        if type(value) is not float:
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise ParameterError(source, key, f"must be a number, got {type(value).__name__} {value!r}")
+            value = float(value)
+        if not math.isfinite(value):
             raise ParameterError(source, key, f"must be finite, got {value!r}")
     elif tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ParameterError(source, key, f"must be an integer, got {type(value).__name__} {value!r}")
+        if type(value) is not int:
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+                raise ParameterError(source, key, f"must be an integer, got {type(value).__name__} {value!r}")
+            value = int(value)
     elif tp is bool:
         if not isinstance(value, bool):
             raise ParameterError(source, key, f"must be true or false, got {type(value).__name__} {value!r}")
@@ -102,12 +117,77 @@ def _convert(value: Any, tp: Any, meta: dict, source: str, key: str) -> Any:
     return value
 
 
+_SPECS: dict[type, tuple[tuple[str, Any, dict], ...]] = {}
+
+
+def _field_specs(cls: type) -> tuple[tuple[str, Any, dict], ...]:
+    """(name, type, metadata) of every field of the dataclass ``cls`` (cached: type hints are slow)."""
+    specs = _SPECS.get(cls)
+    if specs is None:
+        hints = get_type_hints(cls)
+        specs = tuple((f.name, hints[f.name], dict(f.metadata)) for f in dataclasses.fields(cls))
+        _SPECS[cls] = specs
+    return specs
+
+
+def _check_value(value: Any, tp: Any, meta: dict, source: str, key: str) -> Any:
+    """The checks of :func:`_convert` on a value already in a dataclass: a nested dataclass must be
+    an instance (it validated itself when it was built). Returns the value, normalised (an int
+    where a float is expected becomes a float, a list a tuple)."""
+    origin = get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        if value is None:
+            return None
+        args = [a for a in get_args(tp) if a is not type(None)]
+        return _check_value(value, args[0], meta, source, key)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, tp):
+            raise ParameterError(source, key, f"must be a {tp.__name__}, got {type(value).__name__} {value!r}")
+        return value
+    if origin is tuple:
+        item_tp = get_args(tp)[0]
+        if not isinstance(value, (list, tuple)):
+            raise ParameterError(source, key, f"must be a list of {_type_name(item_tp)}, got {type(value).__name__}")
+        return tuple(_check_value(v, item_tp, meta, source, f"{key}[{i}]") for i, v in enumerate(value))
+    return _convert(value, tp, meta, source, key)
+
+
+class Validated:
+    """Mixin of every parameter dataclass: construction validates.
+
+    ``__post_init__`` checks every field's type, range and choices from its :func:`param` metadata
+    (the checks :func:`from_mapping` makes on a TOML table) and then calls the class's own
+    ``_check(source, prefix)``, if it has one, for rules between fields. Errors are a
+    :class:`ParameterError` whose source is the class name and whose key is the field name;
+    :func:`from_mapping` re-raises them with the file name and the dotted key.
+    """
+
+    __slots__ = ()
+
+    def __post_init__(self) -> None:
+        cls = type(self)
+        source = cls.__name__
+        for name, tp, meta in _field_specs(cls):
+            value = getattr(self, name)
+            checked = (_convert if tp in _SCALARS else _check_value)(value, tp, meta, source, name)
+            if checked is not value:
+                object.__setattr__(self, name, checked)     # frozen: normalised int -> float, list -> tuple
+        check = getattr(self, "_check", None)
+        if check is not None:
+            check(source, "")
+
+
 def from_mapping(cls: type, data: dict, source: str = "", prefix: str = "") -> Any:
-    """Build the frozen dataclass ``cls`` from a TOML table, validating every key and value."""
+    """Build the frozen dataclass ``cls`` from a TOML table, validating every key and value.
+
+    A nested section that is missing takes its field's default; a nested section given in part
+    takes the keys it does not give from that default (e.g. ``[derailment_quotient]`` with only
+    ``warn`` keeps the default ``trip`` and ``persist_s``).
+    """
     if not isinstance(data, dict):
         raise ParameterError(source, prefix, f"must be a table (section), got {type(data).__name__}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
-    hints = get_type_hints(cls)
+    hints = {name: tp for name, tp, _ in _field_specs(cls)}
     for key in data:
         if key not in fields:
             full = f"{prefix}.{key}" if prefix else key
@@ -118,15 +198,23 @@ def from_mapping(cls: type, data: dict, source: str = "", prefix: str = "") -> A
     for name, f in fields.items():
         full = f"{prefix}.{name}" if prefix else name
         if name in data:
-            kwargs[name] = _convert(data[name], hints[name], dict(f.metadata), source, full)
+            value = data[name]
+            if (isinstance(value, dict) and dataclasses.is_dataclass(hints[name])
+                    and f.default_factory is not dataclasses.MISSING):
+                default = to_dict(f.default_factory())
+                value = {**{k: v for k, v in default.items() if k not in value}, **value}
+            kwargs[name] = _convert(value, hints[name], dict(f.metadata), source, full)
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise ParameterError(source, full, "missing (no default)")
-        elif f.default is dataclasses.MISSING and dataclasses.is_dataclass(hints[name]):
-            kwargs[name] = from_mapping(hints[name], {}, source, full)
-    obj = cls(**kwargs)
-    check = getattr(obj, "_check", None)
-    if check is not None:
-        check(source, prefix)
+    try:
+        obj = cls(**kwargs)
+    except ParameterError as exc:        # a Validated class's _check: name the file and the dotted key
+        key = ".".join(k for k in (prefix, exc.key) if k)
+        raise ParameterError(source, key, exc.reason) from None
+    if not isinstance(obj, Validated):
+        check = getattr(obj, "_check", None)
+        if check is not None:
+            check(source, prefix)
     return obj
 
 

@@ -13,6 +13,7 @@ frame at 960 x 540); the OpenGL renderer would need an X server (Xvfb).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from pathlib import Path
 
@@ -77,15 +78,20 @@ def render_plant(plant, path: str | Path, view: str = "iso", size=(960, 540), zo
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("render", help="offscreen picture (PNG) of the 3D rig, optionally during a test")
+    p = subparsers.add_parser("render", help="offscreen picture (PNG) of the 3D rig, optionally during a test",
+                          description="Offscreen picture (PNG) of the 3D rig of a scenario, settled or at a "
+                                      "time of the test. Options and output path are checked before the "
+                                      "model is built. Exit codes: 0 written, 2 user error (nothing "
+                                      "written), 130 interrupted (nothing written).")
     p.add_argument("scenario", help="scenario TOML file")
     p.add_argument("--time", type=float, default=0.0,
                    help="run the HIL test up to this time (s) first; 0: the settled rig before the test")
-    p.add_argument("--view", default="iso", choices=VIEWS)
-    p.add_argument("--size", default="960x540", help="image size WIDTHxHEIGHT in pixels")
-    p.add_argument("--zoom", type=float, default=None, help="half height of the view (m)")
+    p.add_argument("--view", default="iso", choices=VIEWS, help="camera view, default iso")
+    p.add_argument("--size", default="960x540", help="image size WIDTHxHEIGHT in pixels (16..4096 each), default 960x540")
+    p.add_argument("--zoom", type=float, default=None, help="half height of the view (m, > 0), default 6 (2.6 for --view front)")
     p.add_argument("--out", help="PNG file (default results/<scenario name>_rig_<view>.png)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario or parameter key, as for run")
     p.set_defaults(func=run)
     return p
 
@@ -93,6 +99,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def run(args) -> int:
     from .hil import HILLoop
     from .params import ParameterError
+    from .paths import check_output_file, default_output
     from .scenario import load_scenario
 
     try:
@@ -100,18 +107,30 @@ def run(args) -> int:
         if not (16 <= w <= 4096 and 16 <= h <= 4096):
             raise ValueError
     except ValueError:
-        raise ParameterError("--size", "size", f"expected WIDTHxHEIGHT (16..4096 pixels), got {args.size!r}")
-    if args.time < 0:
-        raise ParameterError("--time", "time", f"must be >= 0, got {args.time}")
+        raise ParameterError("--size", args.size, "expected WIDTHxHEIGHT, each 16..4096 pixels") from None
+    if not math.isfinite(args.time) or args.time < 0:
+        raise ParameterError("--time", f"{args.time:g}", "must be a finite time >= 0 s")
+    if args.zoom is not None and not (math.isfinite(args.zoom) and args.zoom > 0):
+        raise ParameterError("--zoom", f"{args.zoom:g}", "must be > 0 m (the half height of the view)")
     sets = list(args.set) + ([f"test.max_time_s={args.time}"] if args.time > 0 else [])
     sc = load_scenario(args.scenario, sets)
+    out = Path(args.out) if args.out else default_output("results", f"{sc.name}_rig_{args.view}", ".png",
+                                                         sc.path)
+    check_output_file(out, (".png",))                # before the (possibly long) run
     loop = HILLoop(sc, plant="3d")
     if args.time > 0:
-        loop.run(progress=False)                 # stops at --time (status "failed": not at standstill)
+        res = loop.run(progress=False)           # stops at --time (status "failed": not at standstill)
+        if res.status == "interrupted":          # Ctrl-C: no picture
+            raise KeyboardInterrupt
     else:
         loop.plant.settle(sc.spec.test.settle_s)
-    out = Path(args.out) if args.out else Path("results") / f"{sc.name}_rig_{args.view}.png"
     title = f"{sc.name}, t = {args.time:g} s" if args.time > 0 else f"{sc.name}, settled before the test"
+    check = getattr(args, "interrupt_check", None)
+    if check is not None:
+        check()                                  # a Ctrl-C during the settling: no picture
+    if out.is_file():
+        from .cli import notice
+        notice(f"replacing {out}")
     render_plant(loop.plant, out, args.view, (w, h), args.zoom, title)
     print(f"wrote {out}")
     return 0

@@ -2,7 +2,9 @@
 
 For every case: the maximum torque-estimation error e_c, angular-speed error e_omega and the
 longitudinal / lateral displacements x_disp, y_disp after the initial transient, each beside the
-nominal case (ratio). Writes ``report.md``, ``report.csv`` and one bar chart per metric.
+nominal case (ratio), with each case's status and validity (``valid`` | ``degraded`` |
+``invalid``, empty when not evaluated) and the validity reasons. Writes ``report.md``,
+``report.csv`` and one bar chart per metric.
 """
 
 from __future__ import annotations
@@ -30,6 +32,11 @@ def _fmt(v: float, digits: int = 4) -> str:
     return "n/a" if math.isnan(v) else f"{v:.{digits}g}"
 
 
+def _cell(text: str) -> str:
+    """Text safe inside a Markdown table cell."""
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
 def write_report(index_path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
     """Write the Markdown table, the CSV and the bar charts; returns the files written."""
     import matplotlib
@@ -46,7 +53,7 @@ def write_report(index_path: str | Path, out_dir: str | Path | None = None) -> l
 
     rows = []
     for c in cases:
-        row = {"case": c["id"], "status": c["status"],
+        row = {"case": c["id"], "status": c["status"], "validity": c.get("validity", ""),
                "parameters": "; ".join(f"{k}={v}" for k, v in c["parameters"].items()) or "(nominal)"}
         for key, label, unit, _, _ in METRICS:
             v = _val(c, key)
@@ -54,6 +61,7 @@ def write_report(index_path: str | Path, out_dir: str | Path | None = None) -> l
             row[key] = v
             row[key + "_vs_nominal"] = v / ref if ref and not math.isnan(ref) and not math.isnan(v) else math.nan
         row["stopping_distance_m"] = _val(c, "stopping_distance_m")
+        row["validity_reasons"] = "; ".join(c.get("validity_reasons") or [])
         row["note"] = (c["error"] or "") + (
             f" not modelled by the {idx['plant']} plant: {', '.join(c['ignored_parameters'])}"
             if c["ignored_parameters"] else "")
@@ -68,16 +76,18 @@ def write_report(index_path: str | Path, out_dir: str | Path | None = None) -> l
 
     md = [f"# Study `{idx['study']}` on the {idx['plant']} plant", "",
           f"Maxima after the initial transient; ratio to case `{nominal['id'] if nominal else '-'}` in brackets.", "",
-          "| case | status | parameters | " + " | ".join(f"{lab} ({u})" for _, lab, u, _, _ in METRICS)
+          "| case | status | validity | parameters | " + " | ".join(f"{lab} ({u})" for _, lab, u, _, _ in METRICS)
           + " | stopping distance (m) | note |",
-          "|---" * (len(METRICS) + 5) + "|"]
+          "|---" * (len(METRICS) + 6) + "|"]
     for r in rows:
         cells = []
         for key, *_ in METRICS:
             v, q = r[key], r[key + "_vs_nominal"]
             cells.append(_fmt(v) if math.isnan(q) else f"{_fmt(v)} ({q:.2f})")
-        md.append(f"| {r['case']} | {r['status']} | {r['parameters']} | " + " | ".join(cells)
-                  + f" | {_fmt(r['stopping_distance_m'], 5)} | {r['note'].strip()} |")
+        note = "; ".join(x for x in (r["note"].strip(), f"validity: {r['validity_reasons']}"
+                                     if r["validity_reasons"] else "") if x)
+        md.append(f"| {r['case']} | {r['status']} | {r['validity'] or 'not evaluated'} | {r['parameters']} | "
+                  + " | ".join(cells) + f" | {_fmt(r['stopping_distance_m'], 5)} | {_cell(note)} |")
     md_path = out / "report.md"
     md_path.write_text("\n".join(md) + "\n")
     files.append(md_path)
@@ -87,7 +97,8 @@ def write_report(index_path: str | Path, out_dir: str | Path | None = None) -> l
         fig, ax = plt.subplots(figsize=(max(6.0, 0.55 * len(rows) + 2), 4.2))
         xs = range(len(rows))
         colors = ["tab:gray" if r["case"] == (nominal or {}).get("id") else
-                  ("tab:red" if r["status"] != "completed" else "tab:blue") for r in rows]
+                  "tab:red" if r["status"] != "completed" else
+                  "tab:orange" if r["validity"] in ("degraded", "invalid") else "tab:blue" for r in rows]
         bars = ax.bar(xs, [0 if math.isnan(v) else v for v in vals], color=colors)
         for b, c in zip(bars, cases):
             if c["ignored_parameters"]:          # same as nominal: the plant does not model the change

@@ -54,9 +54,10 @@ from numba import njit
 
 from .contact.polach import PolachSet
 from .contact.profiles import Profile, rail_60e1, wheel_s1002
-from .contact.wheel_roller import (DIAG_SIZE, NCACHE, ND, D, WheelRollerPair, _rotation, wheel_roller_kernel,
-                                   wheel_roller_kernel_cached)
+from .contact.wheel_roller import (DIAG_SIZE, NCACHE, NCONT, ND, D, WheelRollerPair, _rotation,
+                                   tread_free_play, wheel_roller_kernel, wheel_roller_kernel_cached)
 from .rig_reduced import RigParams, _drive, load_profile_ref
+from .safety import supervise_3d
 from .solver import SolverSettings, run_sampled
 from .vehicle import G_ACC, VehicleParams
 from .vehicle3d import Vehicle3DParams
@@ -173,7 +174,7 @@ def rig3d_forces(q, qt, ref, P8, WTL, RTL, WTR, RTR, KT, sup, T_motor, C_s, veh,
         res[i, R_YC] = d[D_YROLLER]
         n = 0
         fl = 0.0
-        for k in range(2):
+        for k in range(NCONT):
             if d[k * ND] > 0.0:
                 n += 1
                 if abs(d[k * ND + D_ANGLE]) > 0.785398:
@@ -228,6 +229,53 @@ def _axle_yaw(q, ref):
 
 D_YROLLER = D["y_roller"]
 D_ANGLE = D["contact_angle"]
+#: diagnostics columns the safety supervisor reads (normal force, contact angle, active flag, the
+#: size of one contact point's block, and the lateral / normal force columns of the results)
+_SUP_IDX = np.array([D["N"], D["contact_angle"], D["active"], ND, R_FY, R_NC], dtype=np.int64)
+
+
+@njit(cache=True)
+def link_forces_kernel(q, qt, ref, geom, out):
+    """Axial-link forces on the carbody (N): front x, front y, rear x, rear y, as Exudyn's
+    connectors compute them (a SpringDamper along the link plus a CartesianSpringDamper in y, z).
+
+    geom (2, 16) per link: anchor of the spring-damper (3), carbody-local end point (3), reference
+    length, k, c, anchor of the Cartesian spring-damper (3), its stiffness (k_y, k_z) and damping
+    (c_y, c_z).
+    """
+    px, py, pz = q[NC] + ref[NC], q[NC + 1] + ref[NC + 1], q[NC + 2] + ref[NC + 2]
+    R = _rotation(q[NC + 3] + ref[NC + 3], q[NC + 4] + ref[NC + 4], q[NC + 5] + ref[NC + 5])
+    wx, wy, wz = qt[NC + 3], qt[NC + 4], qt[NC + 5]          # body-frame angular velocity
+    for j in range(2):
+        g = geom[j]
+        lx, ly, lz = g[3], g[4], g[5]
+        ex = px + R[0] * lx + R[1] * ly + R[2] * lz
+        ey = py + R[3] * lx + R[4] * ly + R[5] * lz
+        ez = pz + R[6] * lx + R[7] * ly + R[8] * lz
+        # velocity of the end point: v_c + R (w x l)
+        cx, cy, cz = wy * lz - wz * ly, wz * lx - wx * lz, wx * ly - wy * lx
+        vx = qt[NC] + R[0] * cx + R[1] * cy + R[2] * cz
+        vy = qt[NC + 1] + R[3] * cx + R[4] * cy + R[5] * cz
+        vz = qt[NC + 2] + R[6] * cx + R[7] * cy + R[8] * cz
+        dx, dy, dz = ex - g[0], ey - g[1], ez - g[2]
+        L = math.sqrt(dx * dx + dy * dy + dz * dz)
+        nx, ny, nz = dx / L, dy / L, dz / L
+        f = g[7] * (L - g[6]) + g[8] * (nx * vx + ny * vy + nz * vz)
+        fy = f * ny + g[12] * (ey - g[10]) + g[14] * vy
+        out[2 * j] = -(f * nx)
+        out[2 * j + 1] = -fy
+    return out
+
+
+@njit(cache=True)
+def _supervise(q, qt, ref, geom, y0, F_link, y_ws, omega_w, omega_r, T_motor, T_lc, N_lc, consts, work, lim,
+               dt, r_w, r_r, res, diag, idx):
+    """The supervisor's tick on the 3D plant in one call: link forces, lateral positions, monitors."""
+    link_forces_kernel(q, qt, ref, geom, F_link)
+    for w in range(4):
+        y_ws[w] = q[NW + 1 + 6 * w] + y0
+    return supervise_3d(omega_w, omega_r, T_motor, T_lc, N_lc, consts, work, lim, dt, r_w, r_r, res, diag, y_ws,
+                        F_link, idx)
 
 
 class Rig3DPlant:
@@ -282,6 +330,13 @@ class Rig3DPlant:
         self.omega_w0 = v0 / self.r_c0
         self.omega_r0 = -v0 / self.rho_c0
         self.x_disp0, self.y_disp0, self.z_disp0 = x_disp, y_disp, z_disp
+        # the wheelsets and bogies cannot stand beyond the wheels' free play on the treads: placed
+        # at y_disp, a flange would start inside its roller (8 mm: 1.6 mm deep, 4 MN) and throw the
+        # wheelset across the rig (docs/contact.md "Flange contact"). They start at the edge of the
+        # free play instead, the carbody at y_disp; settle() lets the suspension find the rest.
+        fp_left, fp_right = tread_free_play(self.pairs[0], self.pairs[1])
+        self.y_ws0 = min(max(y_disp, -fp_right), fp_left)
+        dy_ws = self.y_ws0 - y_disp
 
         SC = self.SC = exu.SystemContainer()
         mbs = self.mbs = SC.AddSystem()
@@ -290,9 +345,10 @@ class Rig3DPlant:
         ground = mbs.CreateGround(referencePosition=[0, 0, 0])
         RV = exu.NodeType.RotationRotationVector
 
-        def body(mass, I, pos, omega_y=0.0, graphics=()):
+        def body(mass, I, pos, omega_y=0.0, graphics=(), dy=0.0):
             return mbs.CreateRigidBody(inertia=RigidBodyInertia(mass=mass, inertiaTensor=np.diag(I)),
                                        referencePosition=list(pos), initialAngularVelocity=[0.0, omega_y, 0.0],
+                                       initialDisplacement=[0.0, dy, 0.0],
                                        nodeType=RV, gravity=gvec, graphicsDataList=list(graphics))
 
         Iab = 2 * m_ab * v3.half_axlebox_spacing_m ** 2
@@ -300,10 +356,10 @@ class Rig3DPlant:
                   gr.Cylinder([0, 0.70, 0], [0, 0.07, 0], p.r_w_m, gr.color.steelblue, nTiles=32),
                   gr.Cylinder([0, -0.77, 0], [0, 0.07, 0], p.r_w_m, gr.color.steelblue, nTiles=32)]
         self.b_ws = [body(self.m_ws, [v3.I_ws_xz_kgm2 + Iab, p.J_w_kgm2, v3.I_ws_xz_kgm2 + Iab],
-                          [x + x_disp, y_disp, z_ws], self.omega_w0, ws_gfx) for x in self.x_ws]
+                          [x + x_disp, y_disp, z_ws], self.omega_w0, ws_gfx, dy_ws) for x in self.x_ws]
         bg_gfx = [gr.Brick([0, 0, 0], [2 * b + 1.2, 2.2, 0.35], gr.color.darkgrey)]
         self.b_bg = [body(self.m_bogie, [v3.I_bogie_xx_kgm2, p.I_bogie_kgm2, v3.I_bogie_zz_kgm2],
-                          [x + x_disp, y_disp, z_b], 0.0, bg_gfx) for x in self.x_bogie]
+                          [x + x_disp, y_disp, z_b], 0.0, bg_gfx, dy_ws) for x in self.x_bogie]
         cb_gfx = [gr.Brick([0, 0, 0.4], [15.75, 3.0, 2.4], [0.75, 0.1, 0.1, 0.6])]
         self.b_cb = body(m_c, [v3.I_carbody_xx_kgm2, p.I_carbody_kgm2, v3.I_carbody_zz_kgm2],
                          [x_disp, y_disp, z_c], 0.0, cb_gfx)
@@ -356,6 +412,7 @@ class Rig3DPlant:
         lk = r.links
         half_len = 0.5 * 15.75
         self.link_items = []
+        self._link_geom = np.zeros((2, 16))
         for sx in (1.0, -1.0):
             end = [sx * half_len, 0.0, lk.height_m - z_c]
             anchor = [x_disp + sx * (half_len + lk.length_m), y_disp, lk.height_m + z_disp]
@@ -368,6 +425,13 @@ class Rig3DPlant:
                 itemNumbers=[ground, self.b_cb], localPosition0=[x_disp + end[0], y_disp, z_c + end[2]],
                 localPosition1=end, stiffness=[0.0, lk.k_c_N_m, kz], damping=[0.0, lk.c_c_Ns_m, cz], show=False)
             self.link_items.append((sd, cart))
+            g = self._link_geom[len(self.link_items) - 1]
+            g[0:3] = anchor
+            g[3:6] = end
+            g[6] = mbs.GetObject(sd)["referenceLength"]
+            g[7], g[8] = lk.k_c_N_m, lk.c_c_Ns_m
+            g[9:12] = [x_disp + end[0], y_disp, z_c + end[2]]
+            g[12], g[13], g[14], g[15] = lk.k_c_N_m, kz, lk.c_c_Ns_m, cz
 
         # ---- rollers ---------------------------------------------------------------------------
         ks = r.support
@@ -452,6 +516,10 @@ class Rig3DPlant:
         self._q = np.zeros(NCOORD)
         self._qt = np.zeros(NCOORD)
         self._calls_measured = -1
+        #: static wheel load (N), the reference of the wheel-unloading monitor
+        self.static_wheel_load = self.W_wheel
+        self._y_ws = np.zeros(4)
+        self._F_link = np.zeros(4)
         self.measure(exact=True)
 
     # ---- set-up helpers -------------------------------------------------------------------------
@@ -529,6 +597,12 @@ class Rig3DPlant:
         :func:`cdso_twin.solver.run_sampled`."""
         run_sampled(self.mbs, self.solver, "3d", self.dt, t_end, tick)
 
+    def supervise(self, work: np.ndarray, lim: np.ndarray, consts: np.ndarray, dt: float) -> int:
+        """One tick of the rig safety supervisor (cdso_twin.safety) on the current outputs."""
+        return _supervise(self._q, self._qt, self._ref, self._link_geom, self.y_disp0, self._F_link, self._y_ws,
+                          self.omega_w, self.omega_r, self.T_motor, self.T_lc, self.N_lc, consts, work, lim, dt,
+                          self.r_c0, self.rho_c0, self.res, self.diag, _SUP_IDX)
+
     # ---- 3D outputs -------------------------------------------------------------------------------
     def link_forces(self) -> np.ndarray:
         """Axial-link forces on the carbody (N): front x, front y, rear x, rear y."""
@@ -557,5 +631,5 @@ class Rig3DPlant:
         ch("T_lc")[r] = self.T_lc
         ch("y_contact")[r] = self.res[:, R_YC]
         ch("flange")[r] = self.res[:, R_FLANGE]
-        ch("F_link")[r] = self.link_forces()
+        ch("F_link")[r] = self._F_link            # computed at this tick by supervise()
         ch("omega_motor")[r] = self.omega_r

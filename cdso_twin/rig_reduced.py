@@ -35,13 +35,14 @@ from numba import njit
 from .contact.polach import polach_longitudinal
 from .controller import motor_torque_limit
 from .estimator import SensorParams
-from .params import ParameterError, param
+from .params import ParameterError, Validated, param
+from .safety import supervise_reduced
 from .solver import SolverSettings, run_sampled
 from .vehicle import G_ACC, VehicleParams
 
 
 @dataclass(frozen=True)
-class AxialLinkParams:
+class AxialLinkParams(Validated):
     """Front and rear axial links holding the vehicle on the rig (paper 3.1.2, Table 2).
 
     Modelled by the 3D plant only (the reduced plant has no translational degrees of freedom).
@@ -55,10 +56,13 @@ class AxialLinkParams:
                             doc="length of a link from its carbody end to its anchor on the rig (estimate)")
     height_m: float = param(1.06, unit="m", gt=0.0, plants=("3d",),
                             doc="height of the link's carbody end above the roller crowns (coupler height)")
+    rating_N: float = param(4.0e5, unit="N", gt=0.0, plants=("3d",),
+                            doc="rated force of one axial link (estimate; the links carry the vehicle's "
+                                "whole braking force)")
 
 
 @dataclass(frozen=True)
-class Contact3DParams:
+class Contact3DParams(Validated):
     """Wheel–roller contact of the 3D plant (contact library, docs/contact.md)."""
 
     wheel_profile: str = param("S1002", plants=("3d",),
@@ -105,7 +109,7 @@ def load_profile_ref(ref: str, kind: str):
 
 
 @dataclass(frozen=True)
-class SupportParams:
+class SupportParams(Validated):
     """Roller supports with 3-axial load cells (3D plant): the roller's bearing pedestals are
     springs in x and z, so the load cell reads the dynamic reaction k x + c x_dot, not the ideal
     contact force."""
@@ -119,7 +123,7 @@ class SupportParams:
 
 
 @dataclass(frozen=True)
-class RigParams:
+class RigParams(Validated):
     """CDSO roller rig (paper Table 1) and the wheel–roller contact of the real rig."""
 
     r_r_m: float = param(0.725, unit="m", gt=0.0, doc="roller radius r_r")
@@ -139,6 +143,8 @@ class RigParams:
     Q_ref_N: float = param(88290.0, unit="N", gt=0.0, doc="reference wheel load of ab_ref_m2")
     C11: float = param(3.436, gt=0.0, doc="Kalker C11 at the wheel–roller patch's a/b")
     v_min_m_s: float = param(0.1, unit="m/s", gt=0.0, doc="creepage regularisation near standstill")
+    drive_power_supply_W: float = param(1.6e7, unit="W", gt=0.0,
+                                        doc="rated power of the rig's drive supply, all motors together")
     brake_omega_eps_rad_s: float = param(0.2, unit="rad/s", gt=0.0,
                                          doc="friction brake on the rig wheelset: the torque falls linearly "
                                              "to zero below this speed (regularised Coulomb friction)")
@@ -273,6 +279,13 @@ class ReducedRigPlant:
         self.T_lc, self.N_lc = self.T_c, self.N_c
         self._q = np.zeros(12)
         self._w = np.zeros(12)
+        #: static wheel load (N), the reference of the wheel-unloading monitor
+        self.static_wheel_load = self.N_wheel
+
+    def supervise(self, work: np.ndarray, lim: np.ndarray, consts: np.ndarray, dt: float) -> int:
+        """One tick of the rig safety supervisor (cdso_twin.safety) on the current outputs."""
+        return supervise_reduced(self.omega_w, self.omega_r, self.T_motor, self.T_lc, self.N_lc, consts,
+                                 work, lim, dt, self.vehicle.r_w_m, self.rig.r_r_m)
 
     def measure(self) -> None:
         """Refresh the plant outputs from the current Exudyn state."""

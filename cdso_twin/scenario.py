@@ -13,14 +13,20 @@ override any of their keys in a section of the same name::
 
 ``--set section.key=value`` overrides any field from the command line. Every key is checked before
 anything runs: unknown keys, wrong types, impossible values and inconsistent combinations (an
-estimator cut-off above the Nyquist frequency of the HIL rate, ...) are a :class:`ParameterError`
-naming the file and the key.
+estimator cut-off above the Nyquist frequency of the HIL rate, a brake demand above what the
+brake can produce, a scenario name that is not a safe file name, ...) are a :class:`ParameterError`
+naming the file and the key. Building a :class:`Scenario` (also by ``dataclasses.replace``) makes
+the same consistency checks. :func:`scenario_notices` lists what is allowed but probably not meant
+(keys the chosen plant does not model, a ``max_time_s`` too short to stop, ...): the CLI prints
+each as ``notice: ...`` and goes on. Rules: docs/parameters.md.
 """
 
 from __future__ import annotations
 
 import copy
 import json
+import math
+import unicodedata
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,10 +35,13 @@ from . import MODELS_DIR
 from .adhesion import AdhesionParams
 from .controller import ControllerParams
 from .estimator import EstimatorParams
-from .params import ParameterError, apply_overrides, from_mapping, param, read_toml, to_dict, with_line
+from .params import (ParameterError, Validated, apply_overrides, field_meta, from_mapping, param, read_toml,
+                     to_dict, with_line)
 from .rig_reduced import RigParams
+from .safety import SafetyParams
 from .solver import SolverSettings
-from .vehicle import VehicleParams
+from .vehicle import G_ACC, VehicleParams
+from .validity import ValidityParams
 from .vehicle3d import Vehicle3DParams
 from .wsp import WSPParams
 
@@ -45,11 +54,13 @@ MODEL_KINDS: dict[str, type] = {
     "wsp": WSPParams,
     "adhesion": AdhesionParams,
     "vehicle_3d": Vehicle3DParams,
+    "validity": ValidityParams,
+    "safety": SafetyParams,
 }
 
 
 @dataclass(frozen=True)
-class ModelRefs:
+class ModelRefs(Validated):
     """Names (or paths) of the parameter sets."""
 
     rig: str = param("cdso_rig", doc="roller rig (Table 1)")
@@ -59,10 +70,12 @@ class ModelRefs:
     wsp: str = param("wsp_default", doc="wheel slide protection")
     adhesion: str = param("adhesion_degraded", doc="virtual-track adhesion")
     vehicle_3d: str = param("e464_3d", doc="3D-only vehicle data (roll/yaw, lateral suspension)")
+    validity: str = param("hil_validity", doc="thresholds of the HIL validity verdict")
+    safety: str = param("rig_safety", doc="warn and trip limits of the rig safety supervisor")
 
 
 @dataclass(frozen=True)
-class TestSpec:
+class TestSpec(Validated):
     """The braking test."""
 
     speed_kmh: float = param(80.0, unit="km/h", gt=0.0, le=400.0, doc="initial speed V_init")
@@ -91,14 +104,14 @@ class TestSpec:
 
 
 @dataclass(frozen=True)
-class HILSpec:
+class HILSpec(Validated):
     """HIL sampling."""
 
     rate_hz: float = param(5000.0, unit="Hz", ge=1000.0, le=10000.0, doc="HIL sample rate (facts decision 8)")
 
 
 @dataclass(frozen=True)
-class OutputSpec:
+class OutputSpec(Validated):
     """What is recorded."""
 
     signal_rate_hz: float = param(1000.0, unit="Hz", gt=0.0, doc="rate at which signals are recorded")
@@ -106,7 +119,7 @@ class OutputSpec:
 
 
 @dataclass(frozen=True)
-class ScenarioSpec:
+class ScenarioSpec(Validated):
     """Top level of a scenario file (the model override sections are handled separately)."""
 
     name: str = param(doc="scenario name (default output file results/<name>.h5)")
@@ -117,6 +130,37 @@ class ScenarioSpec:
     hil: HILSpec = field(default_factory=HILSpec)
     output: OutputSpec = field(default_factory=OutputSpec)
     solver: SolverSettings = field(default_factory=SolverSettings)
+
+    def _check(self, source: str, prefix: str) -> None:
+        reason = name_problem(self.name)
+        if reason:
+            raise ParameterError(source, f"{prefix}.name" if prefix else "name", reason)
+
+
+#: longest scenario name (bytes): the file name results/<name>.h5 plus the '.tmp' / '_<figure>.png'
+#: suffixes of the outputs must stay within the 255 bytes most file systems allow
+NAME_MAX_BYTES = 200
+
+
+def name_problem(name: str) -> str:
+    """Why ``name`` cannot be a scenario name (it becomes the file name results/<name>.h5), or ''."""
+    if name == "":
+        return "must not be empty (it names the output file results/<name>.h5)"
+    if not name.strip():
+        return f"must not be only whitespace, got {name!r} (it names the output file results/<name>.h5)"
+    bad = [c for c in name if unicodedata.category(c) == "Cc"]
+    if bad:
+        return f"must not contain control characters (found {bad[0]!r}), got {name!r}"
+    if "/" in name or "\\" in name:
+        return (f"must be a file name, not a path: no '/' or '\\', got {name!r} "
+                "(the output file is results/<name>.h5; give --out to write elsewhere)")
+    if ".." in name:
+        return f"must not contain '..', got {name!r} (it names the output file results/<name>.h5)"
+    if name.startswith("."):
+        return f"must not start with '.' (a hidden file), got {name!r}"
+    if len(name.encode("utf-8")) > NAME_MAX_BYTES:
+        return f"is too long ({len(name.encode('utf-8'))} bytes, at most {NAME_MAX_BYTES})"
+    return ""
 
 
 @dataclass(frozen=True)
@@ -131,9 +175,21 @@ class Scenario:
     wsp: WSPParams
     adhesion: AdhesionParams
     vehicle_3d: Vehicle3DParams
+    validity: ValidityParams
+    safety: SafetyParams
     text: str
     path: str
     sources: dict[str, str]
+    #: dotted keys the scenario file (its own sections) or --set gave explicitly, e.g. "test.x_disp_m"
+    set_keys: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        for kind, cls in {"spec": ScenarioSpec, **MODEL_KINDS}.items():
+            value = getattr(self, kind)
+            if not isinstance(value, cls):
+                raise ParameterError(self.path, kind, f"must be a {cls.__name__}, got {type(value).__name__}")
+        object.__setattr__(self, "set_keys", tuple(self.set_keys))
+        _check_consistency(self, self.path)
 
     @property
     def name(self) -> str:
@@ -203,9 +259,20 @@ def load_scenario_data(data: dict, source: str, text: str = "", scenario_dir: Pa
         resolved[kind] = from_mapping(cls, _deep_merge(base, over), source, prefix=kind) if over else \
             from_mapping(cls, base, str(path))
         sources[kind] = str(path)
-    sc = Scenario(spec=spec, text=text, path=source, sources=sources, **resolved)
-    _check_consistency(sc, source)
-    return sc
+    return Scenario(spec=spec, text=text, path=source, sources=sources, set_keys=dotted_keys(data),
+                    **resolved)                            # Scenario checks the consistency
+
+
+def dotted_keys(data: dict, prefix: str = "") -> tuple[str, ...]:
+    """Every leaf key of a nested table as a dotted path: {"test": {"x": 1}} -> ("test.x",)."""
+    out: list[str] = []
+    for k, v in data.items():
+        key = f"{prefix}.{k}" if prefix else str(k)
+        if isinstance(v, dict) and v:
+            out.extend(dotted_keys(v, key))
+        else:
+            out.append(key)
+    return tuple(out)
 
 
 def _check_consistency(sc: Scenario, source: str) -> None:
@@ -219,14 +286,111 @@ def _check_consistency(sc: Scenario, source: str) -> None:
         raise ParameterError(source, "output.signal_rate_hz", "must not exceed hil.rate_hz")
     v0 = sc.spec.test.speed_kmh / 3.6
     if v0 / sc.rig.r_r_m >= sc.rig.omega_max_rad_s:
+        v_max_kmh = sc.rig.omega_max_rad_s * sc.rig.r_r_m * 3.6
         raise ParameterError(source, "test.speed_kmh",
-                             f"{sc.spec.test.speed_kmh:g} km/h needs a roller speed above omega_max "
-                             f"({sc.rig.omega_max_rad_s:g} rad/s)")
+                             f"{sc.spec.test.speed_kmh:g} km/h needs a roller speed above omega_max: the "
+                             f"rig's speed limit is omega_max x r_r = {sc.rig.omega_max_rad_s:g} rad/s x "
+                             f"{sc.rig.r_r_m:g} m = {v_max_kmh:.4g} km/h")
+    C = sc.spec.test.brake_torque_kNm
+    if C > sc.vehicle.C_max_kNm:
+        raise ParameterError(source, "test.brake_torque_kNm",
+                             f"{C:g} kN m is more than the brake can produce: at most vehicle.C_max_kNm = "
+                             f"{sc.vehicle.C_max_kNm:g} kN m per wheelset ({sc.vehicle.name})")
     if sc.spec.test.initial_brake_applied and sc.spec.test.brake_start_s > 0.0:
         raise ParameterError(source, "test.brake_start_s",
                              "must be 0 when test.initial_brake_applied is true (the brake is on at t = 0)")
     if sc.spec.test.stop_speed_kmh >= sc.spec.test.speed_kmh:
         raise ParameterError(source, "test.stop_speed_kmh", "must be below test.speed_kmh")
+
+
+# ------------------------------------------------------------------------------- notices
+
+
+def plants_of(key: str) -> tuple[str, ...] | None:
+    """The plants that model the dotted scenario key (None: every plant, or an unknown key).
+
+    A key below a field restricted to some plants (``plants=`` of :func:`param`) is restricted too.
+    """
+    head, _, rest = key.partition(".")
+    cls, path = (MODEL_KINDS[head], rest) if head in MODEL_KINDS else (ScenarioSpec, key)
+    parts = path.split(".") if path else []
+    for i in range(len(parts)):
+        meta = field_meta(cls, ".".join(parts[:i + 1]))
+        if meta is None:
+            return None
+        if meta.get("plants"):
+            return tuple(meta["plants"])
+    return None
+
+
+def ignored_keys(keys, plant: str) -> tuple[str, ...]:
+    """The dotted scenario keys among ``keys`` that the plant ``plant`` does not model."""
+    return tuple(k for k in keys if (p := plants_of(k)) is not None and plant not in p)
+
+
+def brake_deceleration(sc: Scenario) -> float:
+    """Deceleration (m/s^2) the brake demand alone gives with full adhesion:
+    4 C / (r_w (M + 4 J_w / r_w^2)), as :func:`cdso_twin.vehicle.ideal_stopping_distance`."""
+    v = sc.vehicle
+    m_eq = v.mass_kg + 4.0 * v.J_w_kgm2 / v.r_w_m ** 2
+    return 4.0 * 1e3 * sc.spec.test.brake_torque_kNm / v.r_w_m / m_eq
+
+
+def ideal_braking_time(sc: Scenario, mu: float) -> float:
+    """Time (s) from t = 0 to standstill (test.stop_speed_kmh) at the constant adhesion ``mu``, or
+    at the brake demand's deceleration if that is lower; inf if neither decelerates."""
+    t = sc.spec.test
+    a = min(mu * G_ACC, brake_deceleration(sc))
+    start = 0.0 if t.initial_brake_applied else t.brake_start_s
+    dv = (t.speed_kmh - t.stop_speed_kmh) / 3.6
+    return start + dv / a if a > 0.0 else math.inf
+
+
+def _seconds(t: float) -> str:
+    return "never (no deceleration)" if math.isinf(t) else f"{t:.3g} s"
+
+
+def scenario_notices(sc: Scenario, plant: str) -> list[str]:
+    """One-line notices on a valid scenario run on ``plant``: allowed, but probably not meant.
+
+    - keys set in the scenario file or by --set that ``plant`` does not model (ignored);
+    - test.max_time_s shorter than the ideal braking time at the degraded adhesion mu_c (or at
+      the brake demand, if that decelerates less): the run is likely to end as failed;
+    - test.transient_s not shorter than the fastest ideal stop (at mu_rec): the after-transient
+      metrics would be empty.
+    Nothing here stops a run; the CLI prints each as ``notice: ...``.
+    """
+    out: list[str] = []
+    ignored = ignored_keys(sc.set_keys, plant)
+    if ignored:
+        groups: dict[tuple[str, ...], list[str]] = {}
+        for k in ignored:
+            groups.setdefault(plants_of(k) or (), []).append(k)
+        for plants, keys in groups.items():
+            out.append(f"the {plant} plant does not model {', '.join(keys)} (used by the "
+                       f"{' and '.join(plants)} plant only): {'this key is' if len(keys) == 1 else 'these keys are'} "
+                       f"ignored")
+    t, adh = sc.spec.test, sc.adhesion
+    C = t.brake_torque_kNm
+    t_c = ideal_braking_time(sc, adh.mu_c)
+    t_r = ideal_braking_time(sc, adh.mu_rec)
+    if t.max_time_s < t_c:
+        if C == 0.0 or brake_deceleration(sc) < adh.mu_c * G_ACC:
+            why = (f"at the brake demand test.brake_torque_kNm = {C:g} kN m (less than the adhesion "
+                   f"mu_c = {adh.mu_c:g} can carry)" if C > 0.0 else "with no brake demand (test.brake_torque_kNm = 0)")
+            tail = "the run cannot stop in time and will end as failed"
+        else:
+            why = f"at the degraded adhesion mu_c = {adh.mu_c:g} (v0 / (mu_c g))"
+            tail = ("the run cannot stop in time and will end as failed" if t.max_time_s < t_r else
+                    f"the run stops in time only if the adhesion recovers towards mu_rec = {adh.mu_rec:g} "
+                    f"({_seconds(t_r)} at mu_rec), else it ends as failed")
+        out.append(f"test.max_time_s = {t.max_time_s:g} s is shorter than the ideal braking time from "
+                   f"{t.speed_kmh:g} km/h {why}: {_seconds(t_c)}; {tail}")
+    if t.transient_s >= t_r:
+        out.append(f"test.transient_s = {t.transient_s:g} s is not shorter than the fastest ideal stop from "
+                   f"{t.speed_kmh:g} km/h ({_seconds(t_r)} at the recovered adhesion mu_rec = {adh.mu_rec:g}): the "
+                   f"after-transient error metrics would be empty")
+    return out
 
 
 def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scenario:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .params import param
+from .params import Validated, param
 
 
 #: default Newton settings per plant (relative tolerance, absolute tolerance, modified-Newton
@@ -19,7 +19,7 @@ PLANT_NEWTON = {"reduced": (1e-8, 1e-6, 0.5), "3d": (1e-4, 1e-6, 0.1)}
 
 
 @dataclass(frozen=True)
-class SolverSettings:
+class SolverSettings(Validated):
     """Time integration of the Exudyn plant.
 
     The defaults (implicit generalized-alpha, one step per HIL period, modified Newton) were

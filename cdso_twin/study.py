@@ -28,8 +28,14 @@ fully resolved :class:`~cdso_twin.scenario.Scenario` (plain parameters, never an
 the worker builds the rig, runs it and writes its own case file ``<out>/<case id>.h5`` (to a
 temporary name, renamed when complete). Only the parent writes the study index ``<out>/index.h5``,
 again atomically, after every finished case. A failed or diverged case is recorded with its error
-and the study goes on; ``--resume`` keeps the completed cases (from the index, or from a case file
-whose parameters match when the parent died before indexing it) and runs the rest.
+and the study goes on. ``--resume`` keeps a case only if its record and file say completed, the
+hash of its inputs (:func:`inputs_sha256`) is the one the study asks for now and its file was
+written by this cdso_twin version; every other case is run again, with a line saying why.
+
+Local process pool: a worker that dies costs only its case (retried once), a case stuck inside
+one solver call past its wall-time limit is killed by a watchdog in its worker and recorded
+failed, and the pool is rebuilt for the others. Ctrl-C stops the workers and leaves a clean
+folder. User documentation: docs/studies.md.
 
 Executors: any :class:`concurrent.futures.Executor` — a local process pool (default), a Dask
 cluster (``dask://HOST:PORT``, through ``Client.get_executor()``) or MPI (``mpi``, through
@@ -38,10 +44,13 @@ cluster (``dask://HOST:PORT``, through ``Client.get_executor()``) or MPI (``mpi`
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
 import random
+import signal
+import threading
 import time
 from concurrent.futures import Executor, as_completed
 from dataclasses import dataclass, field
@@ -145,6 +154,9 @@ def load_study(path: str | Path) -> Study:
     except ParameterError as exc:
         raise with_line(exc, text_src) from None
     base_path = (path.parent / header.scenario)
+    if not base_path.is_file():
+        err = ParameterError(src, "scenario", f"base scenario '{header.scenario}' not found ({base_path.resolve()})")
+        raise with_line(err, text_src) from None
     base = read_toml(base_path)
     base_text = base_path.read_text(encoding="utf-8")
     study = Study(header, src, text_src, [])
@@ -251,29 +263,164 @@ def _monte_carlo(mc: Any, src: str) -> list[Case]:
 
 # ------------------------------------------------------------------------------- running
 
+#: marker files beside the case files while a study runs (all removed at its start and end)
+RUNNING_SUFFIX = ".running"      # JSON {pid, started, limit_s, kill_at}: a worker is running this case
+TIMEOUT_SUFFIX = ".timeout"      # the watchdog's message: the case overran its wall-time limit
+#: the hard backstop (SIGALRM, default action) follows the watchdog thread by this much
+_HARD_EXTRA_S = 2.0
 
-def run_case(sc: Scenario, plant: str, out_file: str, wall_time_limit_s: float) -> dict:
-    """Worker: run one case and write its file. Module-level, so any executor can ship it."""
+
+def inputs_sha256(parameters: dict, plant: str) -> str:
+    """Content hash of a case's inputs: the resolved parameters (``Scenario.parameters()``, or the
+    ``parameters`` JSON of a case file) without their machine-specific ``sources`` paths, and the plant."""
+    p = {k: v for k, v in parameters.items() if k != "sources"}
+    blob = json.dumps({"parameters": p, "plant": plant}, sort_keys=True)
+    return hashlib.sha256(blob.encode("utf-8")).hexdigest()
+
+
+def _changed_keys(old: dict, new: dict) -> list[str]:
+    """Dotted keys whose resolved values differ (scenario keys without their 'scenario.' prefix)."""
+    norm = lambda d: _flatten(json.loads(json.dumps({k: v for k, v in d.items() if k != "sources"})))
+    a, b = norm(old), norm(new)
+    miss = object()
+    keys = sorted(k for k in a.keys() | b.keys() if a.get(k, miss) != b.get(k, miss))
+    return [k[len("scenario."):] if k.startswith("scenario.") else k for k in keys]
+
+
+def watchdog_grace_s(limit_s: float) -> float:
+    """Time past ``case_wall_time_limit_s`` before the watchdog stops a worker: HILLoop stops an
+    overrunning case itself (as failed, with its signals) when its Python tick next runs."""
+    return min(30.0, max(2.0, 0.05 * limit_s))
+
+
+def _timeout_message(limit_s: float, detail: str = "") -> str:
+    return f"wall-time limit of {limit_s:g} s exceeded (stuck in a solver call)" + (f": {detail}" if detail else "")
+
+
+def _write_text_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+class _Watchdog:
+    """Stops this worker process when its case overruns the wall-time limit inside one call.
+
+    At limit + grace a timer thread writes ``<case>.timeout`` and SIGKILLs the process. A call
+    that holds the interpreter lock (a C++ solver loop) keeps that thread from running, so a
+    real-time SIGALRM with its default action (the kernel terminates the process) follows
+    ``_HARD_EXTRA_S`` later; the parent reads either from the marker or the exit status.
+    """
+
+    def __init__(self, limit_s: float, timeout_marker: Path):
+        self.limit_s = limit_s
+        self.marker = timeout_marker
+        self.lock = threading.Lock()
+        self.stopped = False
+        self.t0 = time.monotonic()
+        delay = limit_s + watchdog_grace_s(limit_s)
+        self.timer = threading.Timer(delay, self._fire)
+        self.timer.daemon = True
+        self.timer.start()
+        self.alarm = hasattr(signal, "setitimer") and threading.current_thread() is threading.main_thread()
+        if self.alarm:
+            self.old_handler = signal.signal(signal.SIGALRM, signal.SIG_DFL)
+            signal.setitimer(signal.ITIMER_REAL, delay + _HARD_EXTRA_S)
+
+    def _fire(self) -> None:
+        with self.lock:
+            if self.stopped:
+                return
+            msg = _timeout_message(self.limit_s, f"worker process stopped after {time.monotonic() - self.t0:.1f} s")
+            try:
+                _write_text_atomic(self.marker, msg)
+            finally:
+                os.kill(os.getpid(), getattr(signal, "SIGKILL", signal.SIGTERM))
+
+    def stop(self) -> None:
+        with self.lock:
+            self.stopped = True
+            self.timer.cancel()
+            if self.alarm:
+                signal.setitimer(signal.ITIMER_REAL, 0.0)
+                signal.signal(signal.SIGALRM, self.old_handler)
+
+
+def _case_id_of(out_file: Path) -> str:
+    return out_file.name[:-3] if out_file.name.endswith(".h5") else out_file.stem
+
+
+def run_case(sc: Scenario, plant: str, out_file: str, wall_time_limit_s: float, watchdog: bool = False) -> dict:
+    """Worker: run one case and write its file. Module-level, so any executor can ship it.
+
+    While it runs, ``<case>.running`` beside the case file holds this process's pid. With
+    ``watchdog`` (the study's own local process pool) a case stuck past its wall-time limit inside
+    one solver call kills this process (see :class:`_Watchdog`); the parent records it as failed.
+    """
     from .hil import HILLoop
     from .output import write_run
 
+    out = Path(out_file)
+    cid = _case_id_of(out)
+    running = out.with_name(cid + RUNNING_SUFFIX)
     t0 = time.perf_counter()
+    now = time.time()
+    kill_at = now + wall_time_limit_s + watchdog_grace_s(wall_time_limit_s) + _HARD_EXTRA_S if watchdog else None
     try:
-        res = HILLoop(sc, plant=plant).run(progress=False, wall_time_limit_s=wall_time_limit_s)
-    except Exception as exc:  # a worker must report, not die: the study goes on
-        return {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "summary": {},
-                "wall_time_s": time.perf_counter() - t0}
-    write_run(out_file, res)
-    return {"status": res.status, "error": res.error, "summary": dict(res.summary),
-            "wall_time_s": time.perf_counter() - t0}
+        _write_text_atomic(running, json.dumps({"pid": os.getpid(), "started": now, "limit_s": wall_time_limit_s,
+                                                "kill_at": kill_at}))
+    except OSError:
+        pass
+    dog = _Watchdog(wall_time_limit_s, out.with_name(cid + TIMEOUT_SUFFIX)) if watchdog else None
+    try:
+        try:
+            res = HILLoop(sc, plant=plant).run(progress=False, wall_time_limit_s=wall_time_limit_s)
+        except Exception as exc:  # a worker must report, not die: the study goes on
+            return _failed(f"{type(exc).__name__}: {exc}", time.perf_counter() - t0)
+        finally:
+            if dog is not None:
+                dog.stop()
+        try:
+            write_run(out_file, res)
+        except Exception as exc:
+            return _failed(f"cannot write the case file: {type(exc).__name__}: {exc}", time.perf_counter() - t0)
+        return {"status": res.status, "error": res.error, "summary": dict(res.summary),
+                "wall_time_s": time.perf_counter() - t0, "file": out.name,
+                "validity": str(getattr(res, "validity", "") or ""),
+                "validity_reasons": [str(r) for r in (getattr(res, "validity_reasons", None) or [])]}
+    finally:
+        try:
+            running.unlink(missing_ok=True)
+        except OSError:
+            pass
+
+
+def _failed(error: str, wall_time_s: float = math.nan) -> dict:
+    return {"status": "failed", "error": error, "summary": {}, "wall_time_s": wall_time_s, "file": "",
+            "validity": "", "validity_reasons": []}
+
+
+def _worker_init() -> None:
+    """Local pool workers leave Ctrl-C to the parent, which terminates them."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _check_workers(workers: int | None) -> None:
+    if workers is None:
+        return
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ParameterError("--workers", str(workers), "must be a whole number of worker processes, at least 1 "
+                             "(leave it out for one per core)")
 
 
 def make_executor(spec: str, workers: int | None) -> Executor:
     """'local' (process pool), 'dask://HOST:PORT' (existing Dask scheduler) or 'mpi'."""
+    _check_workers(workers)
     if spec == "local":
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
-        return ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=mp.get_context("spawn"))
+        return ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=mp.get_context("spawn"),
+                                   initializer=_worker_init)
     if spec.startswith("dask://") or spec.startswith("tcp://"):
         try:
             from distributed import Client
@@ -304,6 +451,20 @@ class _DaskExecutor(Executor):
         self.client.close()
 
 
+def _attr(v: Any) -> Any:
+    return v.decode() if isinstance(v, bytes) else v
+
+
+def _index_study_name(path: Path) -> str:
+    import h5py
+    try:
+        with h5py.File(path, "r") as f:
+            return str(_attr(f.attrs["study"]))
+    except (OSError, KeyError) as exc:
+        raise ParameterError(str(path), "", f"this study index cannot be read ({exc}): remove it or choose "
+                             "another --out") from None
+
+
 class StudyIndex:
     """The study index: one record per case, rewritten atomically (only by the parent)."""
 
@@ -316,10 +477,13 @@ class StudyIndex:
         import h5py
         if not self.path.exists():
             return
-        with h5py.File(self.path, "r") as f:
-            for cid in f["cases"]:
-                a = f["cases"][cid].attrs
-                self.records[cid] = json.loads(a["record"])
+        try:
+            with h5py.File(self.path, "r") as f:
+                for cid in f["cases"]:
+                    self.records[cid] = json.loads(f["cases"][cid].attrs["record"])
+        except (OSError, KeyError, ValueError) as exc:
+            raise ParameterError(str(self.path), "", f"this study index cannot be read ({exc}): remove it or "
+                                 "choose another --out") from None
 
     def set(self, cid: str, record: dict) -> None:
         self.records[cid] = record
@@ -345,100 +509,456 @@ class StudyIndex:
                 h.attrs["error"] = rec["error"]
                 h.attrs["file"] = rec["file"]
                 h.attrs["parameters"] = json.dumps(rec["parameters"], sort_keys=True)
+                h.attrs["inputs_sha256"] = rec.get("inputs_sha256", "")
+                h.attrs["validity"] = rec.get("validity", "")
+                h.attrs["validity_reasons"] = json.dumps(rec.get("validity_reasons", []))
                 for k in INDEX_METRICS:
                     h.attrs[k] = float(rec["summary"].get(k, math.nan))
         os.replace(tmp, self.path)
 
 
 def read_index(path: str | Path) -> dict:
-    """{'study': name, 'plant': ..., 'cases': [record, ...] in study order}."""
+    """{'study': name, 'plant': ..., 'case_order': [id, ...], 'cases': [record, ...] in study order}."""
     import h5py
     with h5py.File(path, "r") as f:
         order = json.loads(f.attrs["case_order"])
         recs = {cid: json.loads(f["cases"][cid].attrs["record"]) for cid in f["cases"]}
-        return {"study": f.attrs["study"], "plant": f.attrs["plant"],
+        return {"study": _attr(f.attrs["study"]), "plant": _attr(f.attrs["plant"]), "case_order": order,
                 "cases": [recs[c] for c in order if c in recs]}
 
 
-def _record(case: Case, result: dict, file: str) -> dict:
+#: validity word counted for a case whose validity was not evaluated
+NOT_EVALUATED = "not evaluated"
+
+
+def summarize_index(index_path: str | Path) -> dict:
+    """Counts of a study index, for the command line's closing line and exit code::
+
+        {"study": name, "plant": ..., "n_cases": cases in the study, "n_indexed": cases recorded,
+         "not_run": n_cases - n_indexed, "completed": n,
+         "status": {"completed" | "failed" | "tripped" | "interrupted": n},
+         "validity": {"valid" | "degraded" | "invalid" | "not evaluated": n},
+         "cases": [record, ...]}                                  # as read_index, in study order
+    """
+    idx = read_index(index_path)
+    status: dict[str, int] = {}
+    validity: dict[str, int] = {}
+    for r in idx["cases"]:
+        status[r["status"]] = status.get(r["status"], 0) + 1
+        v = r.get("validity") or NOT_EVALUATED
+        validity[v] = validity.get(v, 0) + 1
+    n = len(idx["case_order"])
+    return {"study": idx["study"], "plant": idx["plant"], "n_cases": n, "n_indexed": len(idx["cases"]),
+            "not_run": n - len(idx["cases"]), "completed": status.get("completed", 0),
+            "status": status, "validity": validity, "cases": idx["cases"]}
+
+
+def format_index_summary(s: dict) -> str:
+    """One line from :func:`summarize_index`, e.g.
+    'small: 3/4 cases completed (1 failed); validity: 2 valid, 1 degraded, 1 not evaluated'."""
+    others = [f"{n} {k}" for k, n in sorted(s["status"].items()) if k != "completed"]
+    if s["not_run"]:
+        others.append(f"{s['not_run']} not run")
+    order = ("valid", "degraded", "invalid", NOT_EVALUATED)
+    val = [f"{s['validity'][k]} {k}" for k in order if s["validity"].get(k)]
+    val += [f"{n} {k}" for k, n in sorted(s["validity"].items()) if k not in order]
+    return (f"{s['study']}: {s['completed']}/{s['n_cases']} cases completed"
+            + (f" ({', '.join(others)})" if others else "") + (f"; validity: {', '.join(val)}" if val else ""))
+
+
+def _record(case: Case, result: dict, inputs: str) -> dict:
     summary = {k: v for k, v in result["summary"].items() if k in INDEX_METRICS}
     return {"id": case.id, "parameters": case.parameters, "note": case.note,
             "ignored_parameters": list(case.ignored), "status": result["status"], "error": result["error"],
-            "file": file, "summary": summary, "wall_time_s": result.get("wall_time_s", math.nan)}
+            "file": result.get("file", ""), "summary": summary, "wall_time_s": result.get("wall_time_s", math.nan),
+            "validity": result.get("validity", ""), "validity_reasons": list(result.get("validity_reasons", [])),
+            "inputs_sha256": inputs, "cdso_twin_version": result.get("cdso_twin_version", __version__)}
 
 
-def _adopt_case_file(path: Path, case: Case, sc: Scenario) -> dict | None:
-    """A complete case file left by a study killed before it was indexed, if it is this case's."""
-    from .output import read_run
+def _case_file_info(path: Path) -> dict:
+    """Root attributes and summary of a case file (not its signals)."""
+    import h5py
+    with h5py.File(path, "r") as f:
+        attrs = {k: _attr(v) for k, v in f.attrs.items()}
+        summary = {}
+        for k, v in (f["summary"].attrs.items() if "summary" in f else ()):
+            try:
+                summary[k] = float(v)
+            except (TypeError, ValueError):       # not a metric (e.g. the 'units' table)
+                pass
+    return {"attrs": attrs, "summary": summary}
+
+
+#: statuses of a finished case that --resume keeps (a trip is a result of the inputs, like a stop)
+KEPT_STATUSES = ("completed", "tripped")
+
+
+def _check_case_file(path: Path, sc: Scenario, plant: str) -> tuple[dict | None, str]:
+    """(file info, '') if ``path`` is a completed run of exactly these inputs by this cdso_twin
+    version, else (None, why not)."""
     try:
-        r = read_run(path)
-    except OSError:
-        return None
-    if r["attrs"].get("status") != "completed" or r["attrs"].get("parameters") != sc.parameters_json():
-        return None
-    return {"status": "completed", "error": "", "summary": r["summary"], "wall_time_s": r["summary"].get("wall_time_s")}
+        info = _case_file_info(path)
+    except (OSError, KeyError, ValueError) as exc:
+        return None, f"{path.name} cannot be read ({exc})"
+    a = info["attrs"]
+    if a.get("status") not in KEPT_STATUSES:
+        return None, f"{path.name} holds a {a.get('status') or 'unfinished'} run"
+    ver = a.get("cdso_twin_version", "an unknown version")
+    if ver != __version__:
+        return None, f"written by cdso_twin {ver}, now {__version__}"
+    try:
+        params = json.loads(a["parameters"])
+    except (KeyError, ValueError):
+        return None, f"{path.name} has no readable 'parameters' attribute"
+    if inputs_sha256(params, a.get("plant", "")) != inputs_sha256(sc.parameters(), plant):
+        if a.get("plant") != plant:
+            return None, f"plant changed ({a.get('plant')} -> {plant})"
+        keys = _changed_keys(params, sc.parameters())
+        shown = ", ".join(keys[:6]) + (f", ... ({len(keys)} keys)" if len(keys) > 6 else "")
+        return None, "inputs changed" + (f" ({shown})" if keys else "")
+    info["inputs_sha256"] = inputs_sha256(params, a.get("plant", ""))
+    return info, ""
+
+
+def _adopt_case_file(path: Path, case: Case, sc: Scenario, plant: str) -> tuple[dict | None, str]:
+    """A complete case file left by a study killed before it was indexed, if it is this case's run
+    (same input hash, same cdso_twin version): (result, '') or (None, why not)."""
+    info, why = _check_case_file(path, sc, plant)
+    if info is None:
+        return None, why
+    a = info["attrs"]
+    reasons = a.get("validity_reasons", [])
+    if isinstance(reasons, str):
+        try:
+            reasons = json.loads(reasons)
+        except ValueError:
+            reasons = [reasons]
+    return {"status": a["status"], "error": str(a.get("error", "") or ""), "summary": info["summary"],
+            "wall_time_s": info["summary"].get("wall_time_s", math.nan), "file": path.name,
+            "validity": str(a.get("validity", "") or ""), "validity_reasons": [str(r) for r in reasons],
+            "cdso_twin_version": a.get("cdso_twin_version", __version__)}, ""
+
+
+def _plan(study: Study, out: Path, index: StudyIndex, say: Callable[[str], None]) -> list[Case]:
+    """Resume rules: keep a case only if its index record and case file say completed, the input
+    hash of the file and of the record equal the study's now, and the file's cdso_twin version is
+    this one; else re-run it (and say why). Returns the cases to run."""
+    plant = study.header.plant
+    pending = []
+    for cid in sorted(set(index.records) - {c.id for c in study.cases}):
+        say(f"case {cid}: no longer in the study -> dropped from the index (its files are left as they are)")
+    for case in study.cases:
+        sc = study.scenarios[case.id]
+        want = inputs_sha256(sc.parameters(), plant)
+        rec = index.records.get(case.id)
+        case_file = out / f"{case.id}.h5"
+        why = ""
+        if rec is not None:
+            if rec["status"] not in KEPT_STATUSES:
+                why = f"{rec['status']} in the indexed run"
+            elif not case_file.exists():
+                why = f"indexed as {rec['status']} but {case_file.name} is missing"
+            else:
+                info, why = _check_case_file(case_file, sc, plant)
+                if why.startswith("inputs changed"):
+                    why = why.replace("inputs changed", "inputs changed since the indexed run", 1)
+                elif not why and rec.get("inputs_sha256") != want:
+                    why = ("the index record has no input hash (written by an older cdso_twin)"
+                           if not rec.get("inputs_sha256") else "the index record does not match its case file")
+                if not why:
+                    continue
+        elif case_file.exists():
+            adopted, why = _adopt_case_file(case_file, case, sc, plant)
+            if adopted is not None:
+                index.records[case.id] = _record(case, adopted, want)
+                say(f"case {case.id}: {adopted['status']} case file adopted (finished but not indexed)")
+                continue
+            why = f"{case_file.name} not adopted: {why}"
+        if why:
+            say(f"case {case.id}: {why} -> re-run")
+        index.records.pop(case.id, None)
+        pending.append(case)
+    return pending
+
+
+def _clean_folder(out: Path) -> None:
+    """Remove what only a running study leaves: temporary files and case markers."""
+    for pattern in ("*.tmp", "*" + RUNNING_SUFFIX, "*" + TIMEOUT_SUFFIX):
+        for p in out.glob(pattern):
+            try:
+                p.unlink()
+            except OSError:
+                pass
+
+
+def check_study_folder(study: Study, out_dir: str | Path, resume: bool) -> None:
+    """Refuse (ParameterError, nothing written) a folder whose index holds another study, an
+    unreadable index, or an existing index without ``resume``."""
+    out = Path(out_dir)
+    index_path = out / "index.h5"
+    if not index_path.exists():
+        return
+    other = _index_study_name(index_path)
+    if other != study.name:
+        raise ParameterError(str(out), "", f"this folder holds the study '{other}' (index.h5), not "
+                             f"'{study.name}': choose another --out")
+    if not resume:
+        raise ParameterError(str(index_path), "", "a study index exists already: use --resume to continue "
+                             "it, or choose another --out")
 
 
 def run_study(study: Study, out_dir: str | Path, executor: Executor | None = None, workers: int | None = None,
-              resume: bool = False, progress: bool = True, on_case: Callable[[dict], None] | None = None) -> Path:
-    """Run every pending case of ``study``; returns the index path."""
+              resume: bool = False, progress: bool = True, on_case: Callable[[dict], None] | None = None,
+              case_runner: Callable[..., dict] | None = None) -> Path:
+    """Run every pending case of ``study``; returns the index path.
+
+    ``executor``: any :class:`concurrent.futures.Executor` (default: an own local process pool of
+    ``workers`` processes, rebuilt when a worker dies). ``on_case(record)`` is called after each
+    finished case. ``case_runner``: a module-level function with :func:`run_case`'s signature
+    (default run_case). A KeyboardInterrupt stops the workers, cleans the folder and is re-raised.
+    """
+    _check_workers(workers)
+    check_study_folder(study, out_dir, resume)
     out = Path(out_dir)
     index_path = out / "index.h5"
-    if index_path.exists() and not resume:
-        raise ParameterError(str(index_path), "", "a study index exists already: use --resume to continue it, "
-                             "or choose another --out")
-    out.mkdir(parents=True, exist_ok=True)
-    for stale in out.glob("*.tmp"):
-        stale.unlink()
     index = StudyIndex(index_path, study)
     if resume:
-        index.load_existing()
-    pending = []
-    for case in study.cases:
-        rec = index.records.get(case.id)
-        case_file = out / f"{case.id}.h5"
-        if rec and rec["status"] == "completed" and case_file.exists():
-            continue
-        adopted = _adopt_case_file(case_file, case, study.scenarios[case.id]) if case_file.exists() else None
-        if adopted:
-            index.records[case.id] = _record(case, adopted, case_file.name)
-            continue
-        index.records.pop(case.id, None)
-        pending.append(case)
-    index.write()
-    own = executor is None
-    ex = executor or make_executor("local", workers)
+        index.load_existing()                     # refused here, before anything is written, if unreadable
     bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=len(study.cases), initial=len(study.cases) - len(pending), desc=study.name, unit="case")
+
+    def say(msg: str) -> None:
+        if bar is not None:
+            bar.write(msg)
+        else:
+            print(msg, flush=True)
+
+    out.mkdir(parents=True, exist_ok=True)
+    _clean_folder(out)
+    run = None
     try:
-        futures = {ex.submit(run_case, study.scenarios[c.id], study.header.plant, str(out / f"{c.id}.h5"),
-                             study.header.case_wall_time_limit_s): c for c in pending}
-        for fut in as_completed(futures):
-            case = futures[fut]
-            try:
-                result = fut.result()
-            except Exception as exc:     # the worker process itself died
-                result = {"status": "failed", "error": f"worker failed: {type(exc).__name__}: {exc}",
-                          "summary": {}, "wall_time_s": math.nan}
-            rec = _record(case, result, f"{case.id}.h5" if result["status"] != "failed" or
-                          (out / f"{case.id}.h5").exists() else "")
-            index.set(case.id, rec)
-            line = _case_line(rec)
-            if bar is not None:
-                bar.write(line)
-                bar.update(1)
-            elif on_case is None:
-                print(line, flush=True)
-            if on_case is not None:
-                on_case(rec)
+        pending = _plan(study, out, index, say) if resume else list(study.cases)
+        index.write()
+        if resume and len(pending) < len(study.cases):
+            say(f"{study.name}: resuming, {len(study.cases) - len(pending)} of {len(study.cases)} cases kept, "
+                f"{len(pending)} to run")
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=len(study.cases), initial=len(study.cases) - len(pending), desc=study.name,
+                       unit="case")
+        run = _Execution(study, out, index, executor, workers, case_runner or run_case, say,
+                         bar, on_case)
+        run.run(pending)
+    except BaseException:
+        if run is not None:
+            run.abort()
+        raise
     finally:
         if bar is not None:
             bar.close()
-        if own:
-            ex.shutdown(wait=True, cancel_futures=True)
+        if run is not None:
+            run.close()
+        _clean_folder(out)
     return index_path
+
+
+def _death_cause(code: int | None) -> str:
+    if code is None:
+        return "cause unknown"
+    if code < 0:
+        try:
+            return f"signal {signal.Signals(-code).name}"
+        except ValueError:
+            return f"signal {-code}"
+    return f"exit code {code}"
+
+
+def _read_marker(path: Path) -> dict | None:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def _terminate_pool(ex: Executor) -> None:
+    """Stop a local process pool now, its running workers included."""
+    procs = list((getattr(ex, "_processes", None) or {}).values())
+    for p in procs:
+        try:
+            p.terminate()
+        except Exception:
+            pass
+    for p in procs:
+        try:
+            p.join(5.0)
+            if p.is_alive():
+                p.kill()
+                p.join(5.0)
+        except Exception:
+            pass
+    try:
+        ex.shutdown(wait=True, cancel_futures=True)
+    except Exception:
+        pass
+
+
+class _Execution:
+    """The cases of one run_study call on an executor (with pool recovery for the own local pool)."""
+
+    #: pool breaks in a row that cannot be pinned on a case before the remaining cases are failed
+    MAX_BLIND_BREAKS = 3
+
+    def __init__(self, study, out, index, executor, workers, runner, say, bar, on_case):
+        self.study, self.out, self.index = study, out, index
+        self.own = executor is None
+        self.ex = executor
+        self.workers = workers
+        self.runner = runner
+        self.say, self.bar, self.on_case = say, bar, on_case
+        self.futures: dict = {}
+        self.finished: set[str] = set()
+        self.deaths: dict[str, list[str]] = {}
+        self.blind_breaks = 0
+        self.limit = study.header.case_wall_time_limit_s
+
+    def finish(self, case: Case, result: dict) -> None:
+        sc = self.study.scenarios[case.id]
+        rec = _record(case, result, inputs_sha256(sc.parameters(), self.study.header.plant))
+        self.finished.add(case.id)
+        self.index.set(case.id, rec)
+        line = _case_line(rec)
+        if self.bar is not None:
+            self.bar.write(line)
+            self.bar.update(1)
+        elif self.on_case is None:
+            print(line, flush=True)
+        if self.on_case is not None:
+            self.on_case(rec)
+
+    def run(self, pending: list[Case]) -> None:
+        from concurrent.futures import BrokenExecutor
+        queue = list(pending)
+        while queue:
+            if self.own:
+                self.ex = make_executor("local", self.workers)
+            h = self.study.header
+            self.futures = {self.ex.submit(self.runner, self.study.scenarios[c.id], h.plant,
+                                           str(self.out / f"{c.id}.h5"), h.case_wall_time_limit_s,
+                                           watchdog=self.own): c for c in queue}
+            queue = []
+            broken = False
+            for fut in as_completed(self.futures):
+                case = self.futures[fut]
+                try:
+                    result = fut.result()
+                except BrokenExecutor as exc:
+                    if self.own:                # recovered below: the pool is rebuilt
+                        broken = True
+                        break
+                    result = _failed(f"worker failed: {type(exc).__name__}: {exc}")
+                except Exception as exc:        # the case's own exception: only this case fails
+                    result = _failed(f"worker failed: {type(exc).__name__}: {exc}")
+                self.finish(case, result)
+            if self.own:
+                queue = self._recover() if broken else []
+                if self.ex is not None:
+                    self.ex.shutdown(wait=True)
+                    self.ex = None
+
+    def _recover(self) -> list[Case]:
+        """The pool broke (a worker died): settle every future, find the case that killed its
+        worker (marker + exit status), fail it on a timeout or a second death, resubmit the rest."""
+        from concurrent.futures import BrokenExecutor
+        procs = dict(getattr(self.ex, "_processes", None) or {})
+        try:
+            self.ex.shutdown(wait=True, cancel_futures=True)
+        except Exception:
+            pass
+        self.ex = None
+        codes = {pid: p.exitcode for pid, p in procs.items()}
+        requeue = []
+        for fut, case in self.futures.items():
+            if case.id in self.finished:
+                continue
+            if not fut.done() or fut.cancelled():
+                requeue.append(case)
+                continue
+            exc = fut.exception()
+            if exc is None:
+                self.finish(case, fut.result())
+            elif isinstance(exc, BrokenExecutor):
+                requeue.append(case)
+            else:
+                self.finish(case, _failed(f"worker failed: {type(exc).__name__}: {exc}"))
+        marks = {}
+        for case in requeue:
+            base = self.out / case.id
+            running = _read_marker(base.with_name(case.id + RUNNING_SUFFIX))
+            try:
+                timeout = base.with_name(case.id + TIMEOUT_SUFFIX).read_text(encoding="utf-8").strip()
+            except OSError:
+                timeout = ""
+            for suffix in (RUNNING_SUFFIX, TIMEOUT_SUFFIX, ".h5.tmp"):
+                base.with_name(case.id + suffix).unlink(missing_ok=True)
+            marks[case.id] = (running, timeout)
+        # the culprit: a worker that died of something else than the pool's SIGTERM to the others
+        abnormal = {pid for pid, c in codes.items() if c not in (None, 0, -signal.SIGTERM)}
+        running_pids = {cid: m[0].get("pid") for cid, m in marks.items() if m[0]}
+        suspects = ({cid for cid, pid in running_pids.items() if pid in abnormal} if abnormal
+                    else set(running_pids))          # no exit status tells: every running case is suspect
+        queue, pinned = [], False
+        for case in requeue:
+            running, timeout = marks[case.id]
+            code = codes.get(running.get("pid")) if running else None
+            sigalrm = getattr(signal, "SIGALRM", None)
+            if not timeout and running and sigalrm is not None and code == -sigalrm:
+                timeout = _timeout_message(self.limit, "the worker process was killed by SIGALRM")
+            elif (not timeout and running and code is None and running.get("kill_at")
+                  and time.time() >= running["kill_at"]):
+                timeout = _timeout_message(self.limit, "the worker process died past its deadline")
+            if timeout:
+                self.finish(case, _failed(timeout, time.time() - running["started"] if running else math.nan))
+                pinned = True
+            elif case.id in suspects:
+                cause = _death_cause(code)
+                deaths = self.deaths.setdefault(case.id, [])
+                deaths.append(cause)
+                pinned = True
+                if len(deaths) >= 2:
+                    self.finish(case, _failed(f"worker process died ({', '.join(dict.fromkeys(deaths))}) twice "
+                                              "while running this case"))
+                else:
+                    self.say(f"case {case.id}: worker process died ({cause}) while running it -> retry")
+                    queue.append(case)
+            else:
+                queue.append(case)
+        self.blind_breaks = 0 if pinned else self.blind_breaks + 1
+        if self.blind_breaks > self.MAX_BLIND_BREAKS:
+            for case in queue:
+                self.finish(case, _failed("worker failed: the process pool broke repeatedly without a case to "
+                                          "blame (workers dying between cases?)"))
+            return []
+        if queue:
+            self.say(f"{self.study.name}: a worker process died; process pool rebuilt, "
+                     f"{len(queue)} case(s) resubmitted")
+        return queue
+
+    def abort(self) -> None:
+        """KeyboardInterrupt (or another error in the parent): cancel pending cases, stop the own
+        pool's workers and leave the index holding every finished case."""
+        for fut in self.futures:
+            fut.cancel()
+        if self.own and self.ex is not None:
+            _terminate_pool(self.ex)
+            self.ex = None
+        try:
+            self.index.write()
+        except Exception:
+            pass
+
+    def close(self) -> None:
+        if self.own and self.ex is not None:
+            self.ex.shutdown(wait=True, cancel_futures=True)
+            self.ex = None
 
 
 def _case_line(rec: dict) -> str:
@@ -450,6 +970,9 @@ def _case_line(rec: dict) -> str:
 
     extra = f" ({rec['error']})" if rec["error"] else ""
     ign = f" [not modelled by this plant: {', '.join(rec['ignored_parameters'])}]" if rec["ignored_parameters"] else ""
-    return (f"{rec['id']:<16} {rec['status']:<9} {rec['wall_time_s']:6.1f} s  "
+    validity = rec.get("validity") or "-"
+    reasons = rec.get("validity_reasons") or []
+    why = f" [{validity}: {'; '.join(reasons)}]" if reasons else ""
+    return (f"{rec['id']:<16} {rec['status']:<11} {validity:<8} {rec['wall_time_s']:6.1f} s  "
             f"stop {f('stopping_distance_m', '.1f')} m  max|e_c| {f('max_abs_e_c_after_transient', '.0f')} N m  "
-            f"max|e_omega| {f('max_abs_e_omega_after_transient', '.3f')} rad/s{extra}{ign}")
+            f"max|e_omega| {f('max_abs_e_omega_after_transient', '.3f')} rad/s{extra}{why}{ign}")

@@ -47,13 +47,13 @@ from numba import njit
 from scipy.linalg import expm
 
 from .adhesion import AdhesionParams, solve_adhesion
-from .params import ParameterError, param
+from .params import ParameterError, Validated, param
 
 G_ACC = 9.81  # m/s^2
 
 
 @dataclass(frozen=True)
-class VehicleParams:
+class VehicleParams(Validated):
     """E464 locomotive: masses, geometry and suspension (values marked in the TOML as sourced or estimated)."""
 
     name: str = param("E464", doc="vehicle name")
@@ -83,6 +83,9 @@ class VehicleParams:
     c_tr_Ns_m: float = param(2.0e4, unit="N s/m", ge=0.0, doc="traction rod damping per bogie")
     k_track_N_m: float = param(2.0e8, unit="N/m", gt=0.0, doc="vertical track stiffness under one wheelset")
     c_track_Ns_m: float = param(2.0e5, unit="N s/m", ge=0.0, doc="vertical track damping under one wheelset")
+    C_max_kNm: float = param(27.5, unit="kN m", gt=0.0,
+                             doc="maximum brake torque per wheelset the brake can produce (a scenario's "
+                                 "test.brake_torque_kNm must not exceed it)")
 
     @property
     def mass_kg(self) -> float:

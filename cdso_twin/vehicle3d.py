@@ -19,13 +19,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .params import param
+from .params import Validated, param
 
 _3D = ("3d",)
 
 
 @dataclass(frozen=True)
-class Vehicle3DParams:
+class Vehicle3DParams(Validated):
     """E464 3D model: the values the 2D model does not have (all estimates, see the module doc)."""
 
     name: str = param("E464 3D", doc="label")

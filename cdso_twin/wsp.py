@@ -91,7 +91,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .params import ParameterError, param
+from .params import ParameterError, Validated, param
 
 #: Valve commands (values of ``WSP.command``).
 APPLY, HOLD, RELEASE, PERIODIC_RELEASE = 0, 1, 2, 3
@@ -99,7 +99,7 @@ COMMAND_NAMES = ("APPLY", "HOLD", "RELEASE", "PERIODIC_RELEASE")
 
 
 @dataclass(frozen=True)
-class WSPParams:
+class WSPParams(Validated):
     """Parameters of the WSP block (defaults: estimates of typical WSP practice)."""
 
     enabled: bool = param(True, doc="WSP active; false = pass-through C_s = C")

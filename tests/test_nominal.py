@@ -27,6 +27,9 @@ def test_file_layout(run):
     out, r = run
     a = r["attrs"]
     assert a["status"] == "completed" and a["error"] == ""
+    # the rig reproduced the virtual vehicle, and the safety supervisor saw nothing (issue 8)
+    assert a["validity"] == "valid" and json.loads(a["validity_reasons"]) == []
+    assert len(r["events"]) == 0 and r["summary"]["n_warn_events"] == 0
     assert "mu_c = 0.08" in a["scenario"]
     params = json.loads(a["parameters"])
     assert params["adhesion"]["mu_rec"] == 0.15 and params["rig"]["r_r_m"] == 0.725

@@ -1,6 +1,8 @@
 """Parameter sets and scenarios: clear errors for bad input, before anything runs."""
 
 import dataclasses
+import importlib
+import re
 
 import pytest
 
@@ -13,13 +15,20 @@ from cdso_twin.vehicle import VehicleParams
 NOMINAL = SCENARIOS_DIR / "nominal_braking.toml"
 
 
-def test_every_model_file_loads_to_its_dataclass():
-    for path in MODELS_DIR.glob("*.toml"):
-        kind = {"cdso_rig": "rig", "e464": "vehicle", "e464_real_wheel": "vehicle",
-                "controller_nominal": "controller", "estimator_nominal": "estimator",
-                "wsp_default": "wsp", "adhesion_degraded": "adhesion", "e464_3d": "vehicle_3d"}[path.stem]
-        obj = load(MODEL_KINDS[kind], path)
-        assert dataclasses.is_dataclass(obj)
+def _declared_class(path):
+    """The dataclass a model file names in its first line ('... — cdso_twin.module.Class')."""
+    m = re.search(r"cdso_twin\.([\w.]+)\.(\w+)", path.read_text(encoding="utf-8").splitlines()[0])
+    assert m, f"{path.name}: the first line must name its dataclass (cdso_twin.module.Class)"
+    return getattr(importlib.import_module(f"cdso_twin.{m.group(1)}"), m.group(2))
+
+
+@pytest.mark.parametrize("path", sorted(MODELS_DIR.glob("*.toml")), ids=lambda p: p.name)
+def test_every_model_file_loads_to_its_dataclass(path):
+    cls = _declared_class(path)
+    assert cls in MODEL_KINDS.values()
+    obj = load(cls, path)
+    assert isinstance(obj, cls)
+    assert dataclasses.replace(obj) == obj            # what the file gives passes the constructor's checks
 
 
 def test_table1_values():

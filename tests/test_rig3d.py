@@ -214,6 +214,10 @@ def test_nominal_braking_in_3d(nominal_3d):
     assert m["min_wheel_load_N"] > 0.5 * 72000 * G_ACC / 8
     for key in ("x_disp", "y_disp", "N_c", "F_link", "y_contact", "T_lc"):
         assert key in s and np.all(np.isfinite(s[key]))
+    # the rig reproduced the virtual vehicle and the safety supervisor saw nothing (issue 8)
+    assert res.validity == "valid", res.validity_reasons
+    assert len(res.events) == 0 and res.not_monitored == []
+    assert 0.05 < m["peak_wheel_unloading"] < 0.4 and m["peak_axial_link_force"] > 0.1
 
 
 def test_3d_and_reduced_agree_on_stopping_distance(nominal_3d, nominal_reduced):
@@ -231,3 +235,55 @@ def test_3d_runs_are_reproducible():
     for key in ("C_hat_s", "T_mis", "omega_w", "y_disp", "N_c"):
         np.testing.assert_array_equal(a[key], b[key])
     assert not np.array_equal(a["T_mis"], c["T_mis"])          # the load-cell noise follows the seed
+
+
+def _flange_run(*overrides):
+    sc = load_scenario(NOMINAL, ["test.max_time_s=0.3", *overrides])
+    loop = HILLoop(sc, plant="3d")
+    return loop, loop.run(progress=False)
+
+
+@pytest.mark.parametrize("y_disp", [0.0095, -0.01])
+def test_lateral_offset_beyond_the_free_play_does_not_diverge(y_disp):
+    # placed at y_disp, the flanges would start 1.6-3 mm deep in the rollers (MN forces): the
+    # wheelsets and bogies start at the edge of the free play (6.1 mm), the carbody at y_disp
+    loop, res = _flange_run(f"test.y_disp_m={y_disp}")
+    assert "diverged" not in res.error, res.error
+    assert res.status == "failed" and "did not stop" in res.error      # only too short to stop
+    y = res.signals["y_disp"]
+    assert np.all(np.abs(y) < 6.5e-3) and np.all(y * y_disp > 0)
+    assert loop.plant.y_ws0 == pytest.approx(math.copysign(6.1e-3, y_disp), abs=0.1e-3)
+
+
+def test_wheels_pressed_onto_the_flange_root():
+    # with a stiff lateral secondary suspension the 10 mm offset presses the left wheels (about
+    # 16 kN) onto the flange root: three contact points at once (tread 1 deg, 6.5 deg and the flange
+    # root at 23-26 deg), the case that diverged while only two contacts per wheel were kept
+    loop, res = _flange_run("test.y_disp_m=0.01", "vehicle_3d.k_sy_N_m=3e7")
+    assert "diverged" not in res.error, res.error
+    s = res.signals
+    N, Fy = s["N_c"], s["F_lat"]
+    W = loop.plant.static_wheel_load
+    assert np.all(np.isfinite(N)) and np.all(np.isfinite(Fy))
+    assert 0.7 * W < N.min() and N.max() < 1.3 * W
+    left = slice(0, 8, 2)
+    assert -0.3 * W < Fy[:, left].min() < -0.1 * W             # the roller pushes the flange back
+    assert np.max(np.abs(Fy) / N) < 0.3                         # Y/Q far below Nadal's limit
+    assert 5.9e-3 < s["y_disp"].min() and s["y_disp"].max() < 6.4e-3
+    from cdso_twin.contact.wheel_roller import NCONT, ND, D
+    d = loop.plant.diag
+    for i in (0, 2, 4, 6):
+        ang = [math.degrees(d[i, k * ND + D["contact_angle"]]) for k in range(NCONT) if d[i, k * ND] > 0]
+        assert len(ang) == 3 and 20.0 < max(ang) < 45.0, ang
+        N_root = max(d[i, k * ND + D["N"]] for k in range(NCONT) if d[i, k * ND] > 0)
+        assert 0.0 < N_root < W
+
+
+@pytest.mark.xfail(reason="known limitation (docs/contact.md 'Flange contact'): up the flange to the "
+                          "gauge corner (> 45 deg) the near-conformal flange root makes contact points "
+                          "appear and vanish at full penetration; the solver fails within 0.2 s",
+                   strict=False)
+def test_wheels_pressed_onto_the_gauge_corner():
+    loop, res = _flange_run("test.y_disp_m=0.01", "vehicle_3d.k_sy_N_m=1e8", "vehicle_3d.k_py_N_m=5e7")
+    assert "diverged" not in res.error, res.error
+    assert res.signals["flange"].max() == 1.0

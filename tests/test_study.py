@@ -119,7 +119,8 @@ def test_malformed_study_is_refused_before_any_case_runs(tmp_path, capsys, body,
 def test_missing_base_scenario(tmp_path, capsys):
     p = write_study(tmp_path, 'name = "bad"\nscenario = "no_such.toml"\n[[case]]\nid = "a"\n')
     assert main(["check", str(p)]) == 2
-    assert "cannot read file" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"{p}, line 2: 'scenario': base scenario 'no_such.toml' not found ({(tmp_path / 'no_such.toml').resolve()})" in err
 
 
 def _records(index):
@@ -145,7 +146,8 @@ def _assert_same_study(a: Path, b: Path):
             continue
         sa, ma, st_a, pa = _case_data(a / name)
         sb, mb, st_b, pb = _case_data(b / name)
-        assert st_a == st_b and pa == pb and ma == mb
+        assert st_a == st_b and pa == pb
+        np.testing.assert_equal(ma, mb)                              # NaN-aware (metrics a plant lacks)
         for k in sa:
             np.testing.assert_array_equal(sa[k], sb[k])
 
@@ -236,10 +238,12 @@ def test_report_tables_and_charts(reference, tmp_path):
     study, out = reference
     assert main(["report", str(out / "index.h5"), "--out", str(tmp_path)]) == 0
     md = (tmp_path / "report.md").read_text()
-    assert "| nominal | completed | test.speed_kmh=10.0 |" in md
+    assert "| case | status | validity | parameters |" in md
+    assert "| nominal | completed | " in md and " | test.speed_kmh=10.0 |" in md
     assert "(1.00)" in md
     csv = (tmp_path / "report.csv").read_text().splitlines()
-    assert csv[0].startswith("case,status,parameters,max_abs_e_c_after_transient") and len(csv) == 5
+    assert csv[0].startswith("case,status,validity,parameters,max_abs_e_c_after_transient") and len(csv) == 5
+    assert ",validity_reasons," in csv[0]
     for s in ("e_c", "e_omega", "x_disp", "y_disp"):
         assert (tmp_path / f"report_{s}.png").stat().st_size > 5000
 

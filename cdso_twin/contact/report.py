@@ -135,24 +135,83 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         description="Rigid-contact geometry of a wheelset on its rollers (or on straight rails) "
                     "for lateral shifts: contact positions, rolling-radius difference, contact angles.")
     p.add_argument("--laying-angle", type=float, default=20.0, metavar="N",
-                   help="laying angle 1:N of the roller/rail profile (20, 40; 0 = upright), default 20")
-    p.add_argument("--roller-radius", type=float, default=0.725, help="roller radius (m), default 0.725")
+                   help="laying angle 1:N of the roller/rail profile (20, 40; 0 = upright; else 5..1000), default 20")
+    p.add_argument("--roller-radius", type=float, default=0.725, help="roller radius (m, 0.1..10), default 0.725")
     p.add_argument("--rail", action="store_true", help="straight rail (infinite counter-body radius)")
     p.add_argument("--wheel-radius", type=float, default=0.445,
-                   help="nominal wheel rolling radius (m), default 0.445 (0.625: E464 wheel)")
+                   help="nominal wheel rolling radius (m, 0.1..5), default 0.445 (0.625: E464 wheel)")
     p.add_argument("--wheel-profile", type=Path, default=None,
                    help="measured wheel profile (.prw or two-column y z in mm); default S1002")
-    p.add_argument("--shift-min", type=float, default=-10.0, help="smallest lateral shift (mm)")
-    p.add_argument("--shift-max", type=float, default=10.0, help="largest lateral shift (mm)")
-    p.add_argument("--shift-step", type=float, default=0.25, help="shift step (mm)")
-    p.add_argument("--yaw", type=float, default=0.0, help="yaw angle of the wheelset (mrad)")
+    p.add_argument("--shift-min", type=float, default=-10.0, help="smallest lateral shift (mm, within +-30), default -10")
+    p.add_argument("--shift-max", type=float, default=10.0, help="largest lateral shift (mm, within +-30), default 10")
+    p.add_argument("--shift-step", type=float, default=0.25, help="shift step (mm, > 0; at most 100001 shifts), default 0.25")
+    p.add_argument("--yaw", type=float, default=0.0, help="yaw angle of the wheelset (mrad, within +-100), default 0")
     p.add_argument("--output", type=Path, default=Path("results/contact_geometry"),
                    help="output path without suffix (writes .csv and .png), default results/contact_geometry")
     p.set_defaults(func=run)
     return p
 
 
+#: admissible ranges of the numeric options (beyond them the geometry is not a wheel on a roller/rail)
+LIMITS = {
+    "wheel_radius": (0.1, 5.0),        # m
+    "roller_radius": (0.1, 10.0),      # m
+    "shift": 30.0,                     # mm: |lateral shift| (beyond flange contact the wheelset derails)
+    "yaw": 100.0,                      # mrad
+    "points": 100001,                  # shifts per table
+}
+
+
+def check_args(args) -> int:
+    """Refuse impossible numeric options (a ParameterError naming the option); returns the number
+    of shifts. Nothing is computed or written before this."""
+    from ..params import ParameterError
+
+    def finite(name, value):
+        if not math.isfinite(value):
+            raise ParameterError(name, str(value), "must be a finite number")
+
+    for name, value in (("--laying-angle", args.laying_angle), ("--roller-radius", args.roller_radius),
+                        ("--wheel-radius", args.wheel_radius), ("--shift-min", args.shift_min),
+                        ("--shift-max", args.shift_max), ("--shift-step", args.shift_step), ("--yaw", args.yaw)):
+        finite(name, value)
+    if not (args.laying_angle == 0 or 5.0 <= args.laying_angle <= 1000.0):
+        raise ParameterError("--laying-angle", f"{args.laying_angle:g}",
+                             "must be 0 (upright) or N of 1:N between 5 and 1000 (1:20, 1:40, ...)")
+    lo, hi = LIMITS["wheel_radius"]
+    if not lo <= args.wheel_radius <= hi:
+        raise ParameterError("--wheel-radius", f"{args.wheel_radius:g}", f"must be between {lo:g} and {hi:g} m")
+    lo, hi = LIMITS["roller_radius"]
+    if not args.rail and not lo <= args.roller_radius <= hi:
+        raise ParameterError("--roller-radius", f"{args.roller_radius:g}",
+                             f"must be between {lo:g} and {hi:g} m (--rail for a straight rail)")
+    lim = LIMITS["shift"]
+    for name, value in (("--shift-min", args.shift_min), ("--shift-max", args.shift_max)):
+        if abs(value) > lim:
+            raise ParameterError(name, f"{value:g}", f"must be within +-{lim:g} mm (beyond, the wheelset derails)")
+    if args.shift_min > args.shift_max:
+        raise ParameterError("--shift-min", f"{args.shift_min:g}",
+                             f"must not exceed --shift-max ({args.shift_max:g} mm)")
+    if not args.shift_step > 0:
+        raise ParameterError("--shift-step", f"{args.shift_step:g}", "must be > 0 mm")
+    n = int(round((args.shift_max - args.shift_min) / args.shift_step)) + 1
+    if n > LIMITS["points"]:
+        raise ParameterError("--shift-step", f"{args.shift_step:g}",
+                             f"gives {n} shifts, more than {LIMITS['points']}: choose a larger step")
+    if abs(args.yaw) > LIMITS["yaw"]:
+        raise ParameterError("--yaw", f"{args.yaw:g}", f"must be within +-{LIMITS['yaw']:g} mrad")
+    return n
+
+
 def run(args) -> int:
+    from ..params import ParameterError
+    from ..paths import check_output_file
+
+    n = check_args(args)
+    out = Path(args.output)
+    csv_path, png_path = out.with_suffix(".csv"), out.with_suffix(".png")
+    check_output_file(csv_path, (".csv",), key="--output")
+    check_output_file(png_path, (".png",), key="--output")
     alpha = 0.0 if args.laying_angle == 0 else 1.0 / args.laying_angle
     rr = math.inf if args.rail else args.roller_radius
     wp = None
@@ -162,11 +221,16 @@ def run(args) -> int:
             wp = type(wp)(wp.y, wp.z, kind="wheel", name=wp.name)
     kw = dict(r_wheel=args.wheel_radius, r_roller=rr, alpha=alpha, wheel_profile=wp)
     left, right = WheelRollerPair(side="left", **kw), WheelRollerPair(side="right", **kw)
-    n = int(round((args.shift_max - args.shift_min) / args.shift_step)) + 1
     shifts = np.linspace(args.shift_min, args.shift_max, n) * 1e-3
-    rows = geometry_table(left, right, shifts, args.yaw * 1e-3)
-    out = Path(args.output)
-    csv_path, png_path = out.with_suffix(".csv"), out.with_suffix(".png")
+    try:
+        rows = geometry_table(left, right, shifts, args.yaw * 1e-3)
+    except RuntimeError as exc:                  # no rigid contact: the wheelset is off its rollers
+        raise ParameterError("--shift-min/--shift-max/--yaw", f"{args.shift_min:g}..{args.shift_max:g} mm",
+                             f"{exc}: narrow the shift range or reduce the yaw") from None
+    for f in (csv_path, png_path):
+        if f.is_file():
+            from ..cli import notice
+            notice(f"replacing {f}")
     write_csv(rows, csv_path)
     body = "rail" if args.rail else f"roller r_r = {rr:.3f} m"
     plot(rows, png_path, f"{wp.name if wp else 'S1002'} on 60E1 1:{args.laying_angle:g}, {body}, "

@@ -1,0 +1,135 @@
+"""HIL validity verdict: did the rig still reproduce the virtual vehicle?
+
+A run can finish (``status = "completed"``) and still be worthless as a HIL test: when the rollers
+no longer follow the virtual wheelsets, the device on board saw a different train from the one
+the virtual vehicle simulated. The verdict is evaluated once, after the run, on the recorded
+signals of the HIL phase after the initial transient (``test.transient_s``); each criterion has
+a ``degraded`` and an ``invalid`` threshold in the parameter set ``models/hil_validity.toml``:
+
+================== ============================================================== =========
+criterion          value                                                          unit
+================== ============================================================== =========
+speed_tracking     max |e_omega| / max(|omega_ws|, v_floor / r_w) over wheelsets  1
+torque_tracking    max |e_c| / |C|  (C: the test's brake torque demand)            1
+drive_limit        fraction of the time with any roller motor at its torque       1
+                   envelope (|T_motor| >= 99.5 % of the limit) or at omega_max
+adhesion_gap       max |mu_mis - mu_sim| over wheelsets                           1
+estimator_bias     max over wheelsets of |mean(e_c)| / |C|                         1
+================== ============================================================== =========
+
+The verdict is ``invalid`` if any criterion exceeds its invalid threshold, else ``degraded`` if
+any exceeds its degraded threshold, else ``valid``; every exceeded criterion gives a reason.
+A criterion that cannot be evaluated (no samples after the transient, no brake demand) is listed
+as not evaluated and does not make a run valid by itself: a run with no sample after the
+transient is ``invalid`` ("nothing to judge").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .params import ParameterError, Validated, param
+
+
+@dataclass(frozen=True)
+class Thresholds(Validated):
+    """The two thresholds of one criterion."""
+
+    degraded: float = param(unit="1", ge=0.0, doc="above this the run is degraded")
+    invalid: float = param(unit="1", ge=0.0, doc="above this the run is invalid")
+
+    def _check(self, source: str, prefix: str) -> None:
+        if self.invalid < self.degraded:
+            raise ParameterError(source, f"{prefix}.invalid" if prefix else "invalid",
+                                 f"must not be below degraded ({self.degraded:g})")
+
+
+@dataclass(frozen=True)
+class ValidityParams(Validated):
+    """Thresholds of the HIL validity verdict (models/hil_validity.toml gives each one's reason)."""
+
+    speed_tracking: Thresholds = field(default_factory=lambda: Thresholds(0.02, 0.05))
+    v_floor_m_s: float = param(2.78, unit="m/s", gt=0.0,
+                               doc="speed floor of the relative speed error (below it the error is "
+                                   "taken relative to this speed)")
+    torque_tracking: Thresholds = field(default_factory=lambda: Thresholds(0.25, 0.5))
+    drive_limit: Thresholds = field(default_factory=lambda: Thresholds(0.01, 0.05))
+    adhesion_gap: Thresholds = field(default_factory=lambda: Thresholds(0.025, 0.05))
+    estimator_bias: Thresholds = field(default_factory=lambda: Thresholds(0.02, 0.05))
+
+
+#: criterion -> (label, formula) for reasons, reports and docs
+CRITERIA: dict[str, tuple[str, str]] = {
+    "speed_tracking": ("speed tracking", "max |e_omega| / omega_ws"),
+    "torque_tracking": ("torque tracking", "max |e_c| / |C|"),
+    "drive_limit": ("time at the drive limit", "fraction of time at the motor torque or speed limit"),
+    "adhesion_gap": ("virtual-vs-rig adhesion gap", "max |mu_mis - mu_sim|"),
+    "estimator_bias": ("estimator bias", "|mean e_c| / |C|"),
+}
+
+VERDICTS = ("valid", "degraded", "invalid")
+
+
+@dataclass
+class Verdict:
+    """The verdict with its reasons and every criterion's value."""
+
+    validity: str
+    reasons: list[str]
+    #: criterion -> {"value", "degraded", "invalid", "verdict"} (value NaN: not evaluated)
+    criteria: dict[str, dict[str, float | str]]
+
+
+def motor_at_limit(T_motor: np.ndarray, omega_r: np.ndarray, T_nom: float, omega_base: float,
+                   omega_max: float, tol: float = 0.995) -> np.ndarray:
+    """Boolean (n, 8): the motor at its torque envelope (cdso_twin.controller.motor_torque_limit)
+    or at its maximum speed."""
+    w = np.abs(omega_r)
+    lim = np.where(w <= omega_base, T_nom, T_nom * omega_base / np.maximum(w, 1e-12))
+    lim = np.where(w >= omega_max, 0.0, lim)
+    return (np.abs(T_motor) >= tol * lim) | (w >= omega_max)
+
+
+def evaluate(signals: dict[str, np.ndarray], p: ValidityParams, *, transient_s: float, t_end: float,
+             C_demand_Nm: float, r_w: float, T_nom: float, omega_base: float,
+             omega_max: float) -> Verdict:
+    """The verdict over the recorded samples with transient_s <= t <= t_end (the HIL phase)."""
+    t = signals["t"]
+    sel = (t >= transient_s) & (t <= t_end + 1e-12)
+    crit: dict[str, dict[str, float | str]] = {}
+    values: dict[str, float] = {k: math.nan for k in CRITERIA}
+    if sel.any():
+        omega_ref = np.maximum(np.abs(signals["omega_ws"][sel]), p.v_floor_m_s / r_w)
+        values["speed_tracking"] = float(np.max(np.abs(signals["e_omega"][sel]) / omega_ref))
+        C = abs(C_demand_Nm)
+        if C > 0.0:
+            e_c = signals["e_c"][sel]
+            values["torque_tracking"] = float(np.max(np.abs(e_c))) / C
+            values["estimator_bias"] = float(np.max(np.abs(np.mean(e_c, axis=0)))) / C
+        at = motor_at_limit(signals["T_motor"][sel], signals["omega_r"][sel], T_nom, omega_base, omega_max)
+        values["drive_limit"] = float(np.mean(at.any(axis=1)))
+        values["adhesion_gap"] = float(np.max(np.abs(signals["mu_mis"][sel] - signals["mu_sim"][sel])))
+    reasons: list[str] = []
+    worst = 0
+    for key, (label, formula) in CRITERIA.items():
+        th: Thresholds = getattr(p, key)
+        v = values[key]
+        if math.isnan(v):
+            level = "not evaluated"
+        elif v > th.invalid:
+            level, worst = "invalid", 2
+            reasons.append(f"{label}: {formula} = {v:.4g} > {th.invalid:g} (invalid)")
+        elif v > th.degraded:
+            level, worst = "degraded", max(worst, 1)
+            reasons.append(f"{label}: {formula} = {v:.4g} > {th.degraded:g} (degraded)")
+        else:
+            level = "valid"
+        crit[key] = {"value": v, "degraded": th.degraded, "invalid": th.invalid, "verdict": level}
+    if not sel.any():
+        worst = 2
+        reasons.append(f"nothing to judge: no sample between the end of the transient "
+                       f"({transient_s:g} s) and the end of the HIL phase ({t_end:.3g} s)")
+    return Verdict(VERDICTS[worst], reasons, crit)
