@@ -17,9 +17,9 @@ from cdso_twin.scenario import load_scenario  # noqa: E402
 
 def main() -> None:
     sc = load_scenario(SCENARIOS_DIR / "nominal_braking.toml")
-    HILLoop(load_scenario(SCENARIOS_DIR / "nominal_braking.toml", ["test.speed_kmh=5"])).run(progress=False)  # JIT warm-up
+    HILLoop(load_scenario(SCENARIOS_DIR / "nominal_braking.toml", ["test.speed_kmh=5"]), plant="reduced").run(progress=False)  # JIT warm-up
     t0 = time.perf_counter()
-    res = HILLoop(sc).run(progress=False)
+    res = HILLoop(sc, plant="reduced").run(progress=False)
     wall = time.perf_counter() - t0
     sim = res.summary["stopping_time_s"]
     print(f"nominal braking, reduced plant: simulated {sim:.2f} s, wall {wall:.2f} s, "

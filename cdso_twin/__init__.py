@@ -1,15 +1,51 @@
 """cdso_twin — digital twin of the CDSO roller rig for HIL testing of Wheel Slide Protection."""
 
 from importlib.metadata import PackageNotFoundError, version as _version
-
-try:
-    __version__ = _version("cdso_twin")
-except PackageNotFoundError:  # running from a source tree without installation
-    __version__ = "0.1.0+src"
-
 from pathlib import Path as _Path
 
-#: Root of the repository data folders (models/, scenarios/) when run from a source checkout.
+from . import resources as _resources
+
+
+def _source_version() -> str:
+    """The version in pyproject.toml of a source checkout that is not installed."""
+    import tomllib
+
+    try:
+        with open(_Path(__file__).resolve().parent.parent / "pyproject.toml", "rb") as f:
+            return str(tomllib.load(f)["project"]["version"])
+    except (OSError, KeyError, tomllib.TOMLDecodeError):
+        return "0+unknown"
+
+
+try:
+    #: the one version string: the installed distribution's metadata (pyproject.toml [project] version)
+    __version__ = _version("cdso_twin")
+except PackageNotFoundError:  # a source tree that was never installed
+    __version__ = _source_version()
+
+# Data folders. Library code looks them up through cdso_twin.resources (importlib.resources: the
+# package's own copy in an installed wheel, the repository's top-level folders in a source checkout
+# or an editable install); these names stay for compatibility (tests, benchmarks, notebooks).
+#: Repository root of a source checkout (in an installed wheel: the folder holding the package).
 REPO_ROOT = _Path(__file__).resolve().parent.parent
-MODELS_DIR = REPO_ROOT / "models"
-SCENARIOS_DIR = REPO_ROOT / "scenarios"
+#: The shipped parameter sets and profiles (models/).
+MODELS_DIR = _resources.folder_path(_resources.models_dir()) or REPO_ROOT / "models"
+#: The shipped scenarios (scenarios/).
+SCENARIOS_DIR = _resources.folder_path(_resources.scenarios_dir()) or REPO_ROOT / "scenarios"
+
+# notebook API: cdso_twin.run, open_run, load_scenario, load_study, run_study (cdso_twin.api,
+# docs/api.md). Imported on first use (PEP 562), so `import cdso_twin` stays light for the CLI
+# and the study workers.
+_API_NAMES = ("run", "open_run", "load_scenario", "load_study", "run_study", "scenario_from_parameters",
+              "Notice", "SummaryValue", "RunResult", "Scenario", "ParameterError", "DEFAULT_PLANT", "PLANTS")
+
+
+def __getattr__(name):
+    if name in _API_NAMES:
+        from . import api
+        return getattr(api, name)
+    raise AttributeError(f"module 'cdso_twin' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_API_NAMES))

@@ -1,4 +1,4 @@
-"""Command line: ``cdso-twin run | check | study | report | render | contact-geometry``.
+"""Command line: ``cdso-twin run | check | study | report | render | contact-geometry | models | init``.
 
 Error behaviour (every command; reference in docs/cli.md): a user error (a bad file, key, value,
 option or output path) is reported as ONE line ``error: ...`` on stderr naming the file or option
@@ -119,27 +119,25 @@ def _check_scenario_file(path: str, overrides: list[str]) -> None:
 
 
 def _scenario_notices(sc, plant: str) -> list[str]:
-    from . import scenario as scenario_module
-    fn = getattr(scenario_module, "scenario_notices", None)
-    return [str(n) for n in fn(sc, plant)] if fn is not None else []
+    from .scenario import scenario_notices
+    return scenario_notices(sc, plant)
 
 
 class InterruptGuard:
     """SIGINT during a run asks the HIL loop to stop at its next tick (``hil.request_interrupt``);
-    a second Ctrl-C (or a loop without that hook) raises KeyboardInterrupt as usual."""
+    a second Ctrl-C raises KeyboardInterrupt as usual."""
 
     def __init__(self):
         from . import hil
         self._hil = hil
-        self._request = getattr(hil, "request_interrupt", None)
         self.interrupted = False
         self._old = None
 
     def _handler(self, signum, frame):
         first = not self.interrupted
         self.interrupted = True
-        if first and self._request is not None:
-            self._request()
+        if first:
+            self._hil.request_interrupt()
             return
         raise KeyboardInterrupt
 
@@ -149,9 +147,7 @@ class InterruptGuard:
             raise KeyboardInterrupt
 
     def __enter__(self) -> "InterruptGuard":
-        clear = getattr(self._hil, "clear_interrupt", None)
-        if clear is not None:
-            clear()
+        self._hil.clear_interrupt()
         # (not in a thread, and not where SIGINT is ignored: a background job of a script)
         if (threading.current_thread() is threading.main_thread()
                 and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN):
@@ -162,13 +158,11 @@ class InterruptGuard:
         if self._old is not None:
             signal.signal(signal.SIGINT, self._old)
             self._old = None
-        clear = getattr(self._hil, "clear_interrupt", None)
-        if clear is not None:
-            clear()
+        self._hil.clear_interrupt()
 
 
 def _interrupt_message(res) -> str:
-    if res is not None and getattr(res, "status", "") == "interrupted" and getattr(res, "error", ""):
+    if res is not None and res.status == "interrupted" and res.error:
         msg = res.error
     else:
         t = None
@@ -183,14 +177,13 @@ def _interrupt_message(res) -> str:
 
 def run_exit_code(res) -> int:
     """Exit code of ``run`` for a RunResult (see RUN_EPILOG)."""
-    status = getattr(res, "status", "failed")
-    if status == "interrupted":
+    if res.status == "interrupted":
         return EXIT_INTERRUPTED
-    if status == "tripped" or getattr(res, "tripped", False):
+    if res.status == "tripped":
         return EXIT_TRIPPED
-    if status != "completed":
+    if res.status != "completed":
         return EXIT_FAILED
-    return EXIT_OK if (getattr(res, "validity", "valid") or "valid") == "valid" else EXIT_NOT_VALID
+    return EXIT_OK if res.validity == "valid" else EXIT_NOT_VALID      # "" (not judged) is not valid
 
 
 def study_exit_code(summary: dict) -> int:
@@ -199,33 +192,16 @@ def study_exit_code(summary: dict) -> int:
     if summary.get("not_run") or any(n for k, n in status.items() if k not in ("completed", "tripped")):
         return EXIT_FAILED
     validity = summary.get("validity", {})
-    if status.get("tripped") or validity.get("degraded") or validity.get("invalid"):
+    if status.get("tripped") or any(n for k, n in validity.items() if k != "valid"):
         return EXIT_NOT_VALID
     return EXIT_OK
 
 
 def summarize_study(index: Path) -> tuple[dict, str]:
-    """(counts, one summary line) of a study index: cdso_twin.study.summarize_index and
-    format_index_summary where they exist, else the same counts from read_index."""
-    from . import study as study_module
-    summarize = getattr(study_module, "summarize_index", None)
-    if summarize is not None:
-        s = summarize(index)
-        fmt = getattr(study_module, "format_index_summary", None)
-        line = fmt(s) if fmt is not None else f"{s['study']}: {s['completed']}/{s['cases']} cases completed"
-        return s, line
-    idx = study_module.read_index(index)
-    status: dict[str, int] = {}
-    validity: dict[str, int] = {}
-    for r in idx["cases"]:
-        status[r["status"]] = status.get(r["status"], 0) + 1
-        v = r.get("validity") or "not evaluated"
-        validity[v] = validity.get(v, 0) + 1
-    n = len(idx.get("case_order", idx["cases"]))
-    s = {"study": idx["study"], "cases": n, "not_run": n - len(idx["cases"]),
-         "completed": status.get("completed", 0), "status": status, "validity": validity}
-    others = ", ".join(f"{k} {v}" for k, v in sorted(status.items()) if k != "completed")
-    return s, f"{s['study']}: {s['completed']}/{n} cases completed" + (f" ({others})" if others else "")
+    """(counts, one summary line) of a study index (cdso_twin.study.summarize_index)."""
+    from .study import format_index_summary, summarize_index
+    s = summarize_index(index)
+    return s, format_index_summary(s)
 
 
 # ------------------------------------------------------------------------------- commands
@@ -359,13 +335,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
     kind = _hdf5_kind(src)
     check_output_dir(Path(args.out) if args.out else src.parent)
     if kind == "run":
-        try:
-            from .run_report import write_run_report
-        except ModuleNotFoundError as exc:
-            if exc.name != f"{__package__}.run_report":
-                raise
-            raise ParameterError(str(src), "", "is a run file, and this version has no run report: "
-                                               "report takes a study index.h5") from None
+        from .run_report import write_run_report
         files = write_run_report(src, args.out)
     else:
         try:
@@ -376,6 +346,61 @@ def _cmd_report(args: argparse.Namespace) -> int:
         files = write_report(src, args.out)
     for f in files:
         print(f)
+    return 0
+
+
+def _package_version() -> str:
+    from . import __version__
+    return __version__
+
+
+def _cmd_models(args: argparse.Namespace) -> int:
+    from . import resources
+
+    models = resources.list_models()
+    print(f"parameter sets shipped with cdso_twin {_package_version()} ({resources.models_dir()}):")
+    w_name = max([len(m.name) for m in models] + [4])
+    kinds = [f"{m.kind} ({m.cls})" if m.cls else m.kind for m in models]
+    w_kind = max([len(k) for k in kinds] + [4])
+    print(f"  {'name':<{w_name}}  {'kind':<{w_kind}}  description")
+    for m, k in zip(models, kinds):
+        print(f"  {m.name:<{w_name}}  {k:<{w_kind}}  {m.description}")
+    profiles = resources.list_profiles()
+    if profiles:
+        print(f"profiles ({resources.models_dir() / 'profiles'}; built in: S1002 wheel, 60E1 roller):")
+        w_p = max(len(p.name) for p in profiles)
+        w_k = max([len(p.kind) for p in profiles] + [4])
+        for p in profiles:
+            print(f"  {p.name:<{w_p}}  {p.kind:<{w_k}}  {p.description}")
+    print("A scenario's [models] name (e.g. rig = \"cdso_rig\") is looked for beside the scenario first "
+          "(<name>.toml, then models/<name>.toml), then here; profile files beside the parameter set first.")
+    return 0
+
+
+def _cmd_init(args: argparse.Namespace) -> int:
+    import os
+
+    from . import resources
+
+    folder = Path(args.dir)
+    if folder.exists() and not folder.is_dir():
+        raise ParameterError(str(folder), "", "exists and is not a folder: init writes a starter scenario into a folder")
+    name = resources.starter_name(folder)
+    target = folder / f"{name}.toml"
+    if os.path.lexists(target):
+        raise ParameterError(str(target), "", "already exists: init never overwrites a file "
+                                              "(edit it, remove it, or choose another folder)")
+    check_output_file(target, (".toml",), key="DIR")      # a writable folder (nothing written yet)
+    text = resources.starter_scenario(name, str(folder))
+    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        with open(target, "x", encoding="utf-8") as f:      # 'x': never replaces a file made meanwhile
+            f.write(text)
+    except FileExistsError:
+        raise ParameterError(str(target), "", "already exists: init never overwrites a file") from None
+    print(f"wrote {target} (scenario '{name}': the nominal braking test, commented; edit it)")
+    print(f"  check it:  cdso-twin check {target}")
+    print(f"  run it:    cdso-twin run {target} --plant reduced   (results/{name}.h5 and figures)")
     return 0
 
 
@@ -392,6 +417,8 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="cdso-twin", description="Digital twin of the CDSO roller rig (HIL WSP testing)",
                 epilog="Reference of every command, option and exit code: docs/cli.md")
+    p.add_argument("--version", action="version", version=f"cdso-twin {_package_version()}",
+                   help="print the version and exit")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a scenario (a braking test) and write results/<name>.h5 with figures",
                        description="Run a scenario (a braking test) on the chosen plant and write the run file "
@@ -435,6 +462,19 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("index", help="index.h5 of a study (or its folder), or a run file .h5")
     rp.add_argument("--out", help="output folder (default: beside the input file)")
     rp.set_defaults(func=_cmd_report)
+    m = sub.add_parser("models", help="list the shipped parameter sets and profiles",
+                       description="List the parameter sets shipped with cdso_twin (name, kind: the "
+                                   "scenario's [models] key and its parameter-set class, first comment "
+                                   "line) and the shipped profile files. A scenario's [models] name is "
+                                   "looked for beside the scenario first (<name>.toml, then "
+                                   "models/<name>.toml), then among these.")
+    m.set_defaults(func=_cmd_models)
+    it = sub.add_parser("init", help="write a starter scenario (a commented nominal braking test) into DIR",
+                        description="Write DIR/<name>.toml, <name> being DIR's name: a commented copy of "
+                                    "the nominal braking test to edit, with how to run it. DIR is created "
+                                    "if needed; an existing file is never overwritten (exit code 2).")
+    it.add_argument("dir", metavar="DIR", help="folder of the new scenario (created if it does not exist)")
+    it.set_defaults(func=_cmd_init)
     from .contact.report import add_parser as add_contact_geometry
     from .render import add_parser as add_render
     add_contact_geometry(sub)

@@ -65,6 +65,16 @@ def motor_torque_limit(omega_r: float, T_nom: float, omega_base: float, omega_ma
 
 
 @njit(cache=True)
+def motor_torque_limits(omega_r: np.ndarray, T_nom: float, omega_base: float, omega_max: float) -> np.ndarray:
+    """:func:`motor_torque_limit` of every element of an array of roller speeds (rad/s)."""
+    flat = omega_r.ravel()
+    out = np.empty(flat.shape[0])
+    for i in range(flat.shape[0]):
+        out[i] = motor_torque_limit(flat[i], T_nom, omega_base, omega_max)
+    return out.reshape(omega_r.shape)
+
+
+@njit(cache=True)
 def _control(T_sim, omega_ws, omega_hat_w, C_hat_s, omega_r, J_v, J, R, r_v, k, delta, sigma,
              use_cont, T_nom, omega_base, omega_max, u_out, s_out):
     J_B = J_v + J * (r_v / R) ** 2

@@ -32,6 +32,7 @@ a rig whose sensors, estimator and controller are separate sampled devices.
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from dataclasses import dataclass, field
 
@@ -157,6 +158,161 @@ class RunResult:
     #: signal name -> (unit, columns, description) of every recorded signal (the plant's included)
     signal_info: dict = field(default_factory=dict)
 
+    # ---------------------------------------------------------------- notebook API (cdso_twin.api)
+
+    #: summary keys that measure the machine, not the run: left out of :meth:`equals` by default
+    TIMING_KEYS = ("wall_time_s", "real_time_factor")
+
+    def differences(self, other: "RunResult", timing: bool = False) -> list[str]:
+        """What differs between two runs, one line per difference ([] if :meth:`equals`).
+
+        Compared: plant, status, error, the scenario's parameters (``Scenario.parameters()``:
+        every resolved value and the parameter-set sources; not the scenario text, which only
+        records how the values were given), every signal bit for bit (same names, dtype, shape
+        and bytes: NaN equals NaN, 0.0 differs from -0.0), the signal units and descriptions,
+        the summary (exact floats, NaN equals NaN), validity, its reasons and criteria, the
+        safety events and the monitor lists. The wall time (``wall_time_s`` and the summary's
+        :attr:`TIMING_KEYS`) differs between two runs of the same scenario, so it is compared
+        only with ``timing=True``.
+        """
+        if not isinstance(other, RunResult):
+            return [f"not a RunResult: {type(other).__name__}"]
+        out: list[str] = []
+        for name in ("plant", "status", "error", "validity"):
+            a, b = getattr(self, name), getattr(other, name)
+            if a != b:
+                out.append(f"{name}: {a!r} != {b!r}")
+        for name in ("validity_reasons", "monitored", "not_monitored"):
+            a, b = list(getattr(self, name)), list(getattr(other, name))
+            if a != b:
+                out.append(f"{name}: {a!r} != {b!r}")
+        if not _same(self.validity_criteria, other.validity_criteria):
+            out.append("validity_criteria differ")
+        if self.scenario is not other.scenario:
+            pa, pb = self.scenario.parameters(), other.scenario.parameters()
+            keys = [k for k in sorted(set(pa) | set(pb)) if not _same(pa.get(k), pb.get(k))]
+            if keys:
+                out.append(f"scenario parameters differ in {', '.join(keys)}")
+        sa, sb = set(self.signals), set(other.signals)
+        if sa != sb:
+            out.append(f"signals: only in one run: {', '.join(sorted(sa ^ sb))}")
+        for name in sorted(sa & sb):
+            why = _array_difference(np.asarray(self.signals[name]), np.asarray(other.signals[name]))
+            if why:
+                out.append(f"signal {name!r}: {why}")
+        ia, ib = _info(self), _info(other)
+        bad = sorted(k for k in set(ia) | set(ib) if ia.get(k) != ib.get(k))
+        if bad:
+            out.append(f"signal units or descriptions differ: {', '.join(bad)}")
+        skip = () if timing else self.TIMING_KEYS
+        ka = {k for k in self.summary if k not in skip}
+        kb = {k for k in other.summary if k not in skip}
+        if ka != kb:
+            out.append(f"summary: only in one run: {', '.join(sorted(ka ^ kb))}")
+        for k in sorted(ka & kb):
+            if not _same(self.summary[k], other.summary[k]):
+                out.append(f"summary {k!r}: {self.summary[k]!r} != {other.summary[k]!r}")
+        ea, eb = _events(self.events), _events(other.events)
+        if len(ea) != len(eb) or ea.tobytes() != eb.tobytes():
+            out.append(f"events differ ({len(ea)} and {len(eb)} events)")
+        if timing and not _same(float(self.wall_time_s), float(other.wall_time_s)):
+            out.append(f"wall_time_s: {self.wall_time_s!r} != {other.wall_time_s!r}")
+        return out
+
+    def equals(self, other: "RunResult", timing: bool = False) -> bool:
+        """The same run result: see :meth:`differences` for what is compared (``==`` is
+        ``equals(other)``, without the wall time)."""
+        return not self.differences(other, timing=timing)
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, RunResult):
+            return NotImplemented
+        return self.equals(other)
+
+    __hash__ = None                     # mutable, compared by value
+
+    def __repr__(self) -> str:
+        t = self.signals.get("t")
+        t_end = f", t = 0..{float(t[-1]):.3g} s" if t is not None and len(t) else ""
+        validity = f", {self.validity}" if self.validity else ""
+        return (f"<RunResult {self.scenario.name!r} on the {self.plant} plant: {self.status}{validity}{t_end}, "
+                f"{len(self.signals)} signals, {len(self.events)} safety events>")
+
+    def __str__(self) -> str:
+        """The summary block the CLI prints (status, validity and reasons, events, metrics)."""
+        from .output import format_summary
+        return format_summary(self.summary, self.status, self.error, validity=self.validity,
+                              reasons=self.validity_reasons, events=self.events, not_monitored=self.not_monitored)
+
+    def summary_with_units(self) -> dict:
+        """Every summary value with its label and unit: key -> ``SummaryValue(label, value, unit)``
+        (``cdso_twin.output.summary_fields``; unit "1": dimensionless), in display order."""
+        from .api import summary_with_units
+        return summary_with_units(self)
+
+    def save(self, path, figures: bool = False) -> "Path":
+        """Write the run file (``cdso_twin.output.write_run``: HDF5, atomic); ``figures=True`` also
+        writes the PNG figures beside it, as ``cdso-twin run`` does. Returns the path."""
+        from .output import write_figures, write_run
+        out = write_run(path, self)
+        if figures:
+            write_figures(out, self)
+        return out
+
+    def to_xarray(self):
+        """The signals as an ``xarray.Dataset`` (dims time, wheelset, roller; CF units)."""
+        from .api import to_xarray
+        return to_xarray(self)
+
+    def plot(self, *names: str) -> list:
+        """Figures (``matplotlib.figure.Figure``, no pyplot state, the backend untouched): with
+        no names the run's figures (those ``cdso-twin run`` writes), else one figure per named
+        signal against time. In a notebook a Figure shows itself; ``fig.savefig(path)`` writes it."""
+        from .api import plot
+        return plot(self, *names)
+
+
+def _same(a, b) -> bool:
+    """Equal plain data (dicts, lists, numbers, strings, arrays), NaN equal to NaN."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return not _array_difference(np.asarray(a), np.asarray(b))
+    if isinstance(a, (bool, np.bool_)) or isinstance(b, (bool, np.bool_)):
+        return isinstance(a, (bool, np.bool_)) and isinstance(b, (bool, np.bool_)) and bool(a) == bool(b)
+    if isinstance(a, numbers.Real) and isinstance(b, numbers.Real):
+        fa, fb = float(a), float(b)
+        return fa == fb or (math.isnan(fa) and math.isnan(fb))
+    return type(a) is type(b) and bool(a == b)
+
+
+def _array_difference(a: np.ndarray, b: np.ndarray) -> str:
+    """Why two arrays are not bit-identical ('' if they are)."""
+    if a.dtype != b.dtype:
+        return f"dtype {a.dtype} != {b.dtype}"
+    if a.shape != b.shape:
+        return f"shape {a.shape} != {b.shape}"
+    if a.tobytes() == b.tobytes():
+        return ""
+    if a.dtype.kind == "f":
+        n = int(np.sum(~((a == b) | (np.isnan(a) & np.isnan(b)))))
+        d = np.abs(a - b)
+        return f"{n} of {a.size} values differ (max |difference| {np.nanmax(d) if n else 0.0:.3g})"
+    return "values differ"
+
+
+def _info(res: "RunResult") -> dict:
+    """Unit, columns and description of each recorded signal."""
+    table = dict(SIGNALS, **res.signal_info)
+    return {k: tuple(table.get(k, ("", 0, ""))) for k in res.signals}
+
+
+def _events(ev) -> np.ndarray:
+    from .safety import EVENT_DTYPE
+    return np.asarray(ev, dtype=EVENT_DTYPE) if len(ev) else np.zeros(0, EVENT_DTYPE)
+
 
 def make_plant(sc: Scenario, kind: str):
     """Build the plant of the given kind: '3d' (cdso_twin.rig3d) or 'reduced' (cdso_twin.rig_reduced)."""
@@ -175,11 +331,14 @@ def make_plant(sc: Scenario, kind: str):
 #: the plant models behind ``--plant``
 PLANTS = ("3d", "reduced")
 
+#: the plant of ``cdso-twin run``, ``cdso_twin.run``, ``HILLoop`` and study files when none is named
+DEFAULT_PLANT = "3d"
+
 
 class HILLoop:
     """One braking test: the blocks of the HIL core wired around a plant."""
 
-    def __init__(self, sc: Scenario, plant: str = "reduced"):
+    def __init__(self, sc: Scenario, plant: str = DEFAULT_PLANT):
         self.sc = sc
         dt = sc.dt
         v0 = sc.spec.test.speed_kmh / 3.6
@@ -298,16 +457,19 @@ class HILLoop:
         def tick(t: float) -> bool:
             k = state["k"]
             if limit is not None and k % 1000 == 0 and time.perf_counter() - t_start > limit:
+                if stop.active:                            # a tripped run stays tripped: end its stop
+                    return False
                 state["status"] = "failed"
                 state["error"] = f"wall-time limit of {limit:g} s exceeded at t = {t:.3f} s (simulated)"
                 return False
-            if interrupt[0]:
+            if interrupt[0]:                               # the user aborts (even a controlled stop)
                 state["status"], state["error"] = "interrupted", f"interrupted at t = {t:.3f} s"
                 return False
             pl.measure()                                   # 1. sample the plant (state at t_k)
             if stop.active:                                # after a trip: the rig's controlled stop
                 pl.actuate(stop.command(t), no_brake)
-                self._record(rec, t)
+                if k % record_every == 0:
+                    self._record(rec, t)
                 state["k"] = k + 1
                 return stop.go_on(t, stop_v)
             if t > t_max:                                  # not stopped in time: failed (below)
@@ -379,6 +541,7 @@ class HILLoop:
         events = sup.events_array()
         summary["n_warn_events"] = float(np.sum(events["level"] == b"warn")) if len(events) else 0.0
         summary["n_trip_events"] = float(np.sum(events["level"] == b"trip")) if len(events) else 0.0
+        summary["n_events_dropped"] = float(sup.dropped)      # beyond Supervisor.MAX_EVENTS
         for m, v in sup.peaks().items():
             summary[f"peak_{m}"] = v
         return RunResult(sc, self.plant_kind, signals, summary, state["status"], state["error"], wall,
@@ -508,7 +671,8 @@ def summarize(s: dict[str, np.ndarray], sc: Scenario, t_stop: float, x_stop: flo
     for key in ("x_disp", "y_disp"):              # 3D plant only (paper Fig. 9)
         if key in s and after.any():
             out[f"max_abs_{key}_after_transient"] = float(np.max(np.abs(s[key][after])))
-    if "N_c" in s and len(t):
-        out["min_wheel_load_N"] = float(np.min(s["N_c"]))
-    out["max_wsp_active_fraction"] = float(np.max(np.mean(s["wsp_state"], axis=0))) if len(t) else math.nan
+    hil = t <= t_hil_end + 1e-12 if t_hil_end is not None else np.ones(len(t), bool)
+    if "N_c" in s and hil.any():
+        out["min_wheel_load_N"] = float(np.min(s["N_c"][hil]))
+    out["max_wsp_active_fraction"] = float(np.max(np.mean(s["wsp_state"][hil], axis=0))) if hil.any() else math.nan
     return out

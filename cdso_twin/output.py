@@ -1,74 +1,409 @@
 """Run files: one HDF5 file per run (written atomically) and the PNG figures beside it.
 
-Layout::
+A run file is a netCDF-4 / CF file (HDF5 dimension scales, CF ``units`` and ``long_name``) that
+``xarray.open_dataset(path, engine="h5netcdf")`` opens with named dimensions, and that h5py reads
+as before. Layout (docs/run_files.md)::
 
-    /                attrs: scenario (TOML text), parameters (JSON), cdso_twin_version, plant,
-                            status ('completed' | 'failed' | 'tripped'), error, wall_time_s,
-                            validity ('valid' | 'degraded' | 'invalid'), validity_reasons (JSON
-                            list of strings), validity_criteria (JSON: criterion -> value,
-                            thresholds, verdict), monitored / not_monitored (JSON lists of the
-                            safety supervisor's monitors on this plant)
-    /signals/<name>  one dataset per signal, attr 'unit' and 'description'; (n,), (n, 4) per
-                     wheelset or (n, 8) per roller (index 2*(wheelset-1) + side, side 0 = left)
-    /summary         attrs: stopping_distance_m, stopping_time_s, max_abs_e_omega_after_transient,
-                     max_abs_e_c_after_transient, adhesion_utilisation, validity_<criterion>,
-                     peak_<monitor>, n_warn_events, n_trip_events, ...
-    /events          the safety supervisor's warn and trip events (cdso_twin.safety.EVENT_DTYPE):
-                     t (s), monitor, level ('warn' | 'trip'), value, limit, unit, place
+    /                attrs: Conventions, title, scenario (TOML text), parameters (JSON; its
+                            'sources' give each parameter set by name and sha256), plant, status
+                            ('completed' | 'failed' | 'tripped'), error, wall_time_s, validity
+                            ('valid' | 'degraded' | 'invalid'), validity_reasons (JSON list),
+                            validity_criteria (JSON), monitored / not_monitored (JSON lists);
+                            provenance: cdso_twin_version, python_version, numpy_version,
+                            scipy_version, exudyn_version, numba_version, h5py_version,
+                            git_commit, git_dirty, model_sets (JSON: kind -> name, sha256),
+                            profile_files (JSON)
+    /time            the dimension coordinate: the recorded sample times (signal 't'), s
+    /wheelset        dimension coordinate 1..4 (wheelset 1 in front)
+    /roller          dimension coordinate '1L', '1R', ..., '4R' (column 2*(wheelset-1) + side, side 0 = left)
+    /link_force      dimension coordinate 'front_x', 'front_y', 'rear_x', 'rear_y' (3D plant: F_link)
+    /<signal>        one dataset per signal but 't': (time,), (time, wheelset), (time, roller) or
+                     (time, link_force); attrs units, long_name (CF) and unit, description (the same,
+                     for older readers); integer states (wsp_command, wsp_state, flange) are int8 with
+                     flag_values / flag_meanings; gzip + shuffle, chunked along time
+    /event, /events  the safety supervisor's warn and trip events (cdso_twin.safety.EVENT_DTYPE,
+                     compound): t (s), monitor, level ('warn' | 'trip'), value, limit, unit, place;
+                     /event is its dimension coordinate 0..k-1
+    /signals/<name>  HDF5 soft links to the datasets above (/signals/t -> /time), for older readers
+    /summary         attrs: stopping_distance_m, stopping_time_s, ..., units (JSON: key -> unit); and
+                     one scalar dataset per key with units and long_name
 
 The file is written to ``<name>.h5.tmp`` and renamed when complete, so a file that exists is whole.
 """
 
 from __future__ import annotations
 
+import functools
+import json
 import math
 import os
+import re
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
 
+#: rows per HDF5 chunk along time (4096 rows of 8 float64 columns: 256 KiB)
+CHUNK_ROWS = 4096
+
+#: labels of the roller dimension: wheelset number and side (column 2*(wheelset-1) + side, side 0 = left)
+ROLLER_LABELS = tuple(f"{w}{side}" for w in range(1, 5) for side in "LR")
+#: labels of the axial-link force components (F_link's columns)
+LINK_FORCE_LABELS = ("front_x", "front_y", "rear_x", "rear_y")
+
+TIME_DIM = "time"
+EVENT_DIM = "event"
+
+#: dimension coordinates beside time: name -> (values, attrs)
+COORDINATES: dict[str, tuple[np.ndarray, dict]] = {
+    "wheelset": (np.arange(1, 5, dtype=np.int32),
+                 {"units": "1", "long_name": "wheelset number (1 in front)"}),
+    "roller": (np.array(ROLLER_LABELS),
+               {"long_name": "roller under the wheel of wheelset 1..4 on side L (left) or R (right); "
+                             "column 2*(wheelset-1) + side (side 0 = left) of the per-roller arrays"}),
+    "link_force": (np.array(LINK_FORCE_LABELS),
+                   {"long_name": "axial-link force component: front or rear link, x (longitudinal) or "
+                                 "y (lateral)"}),
+}
+
+#: signal name -> dimensions, where the column count alone would not tell (else by columns:
+#: none -> (time,), 4 -> (time, wheelset), 8 -> (time, roller))
+SIGNAL_DIMS: dict[str, tuple[str, ...]] = {
+    "F_link": (TIME_DIM, "link_force"),
+}
+_DIMS_BY_COLUMNS = {4: "wheelset", 8: "roller"}
+
+#: integer states: signal name -> (flag_values, flag_meanings); stored as int8
+FLAGS: dict[str, tuple[tuple[int, ...], str]] = {
+    "wsp_command": ((0, 1, 2, 3), "apply hold release periodic_release"),
+    "wsp_state": ((0, 1), "not_sliding sliding"),
+    "flange": ((0, 1), "no_flange_contact flange_contact"),
+}
+
+#: attributes of the /events table
+EVENTS_ATTRS = {
+    "long_name": "safety supervisor warn and trip events",
+    "fields": "t: time (s); monitor: monitor name (models/rig_safety.toml); level: warn or trip; value: "
+              "monitored value, limit: its limit, both in unit; place: roller, wheelset or link",
+}
+EVENT_ATTRS = {"units": "1", "long_name": "event number (0 first, in time order)"}
+
+#: library versions recorded in a run file: attribute -> distribution
+LIBRARIES = {"numpy_version": "numpy", "scipy_version": "scipy", "exudyn_version": "exudyn",
+             "numba_version": "numba", "h5py_version": "h5py"}
+
+#: root attributes of the provenance (written by :func:`provenance`)
+PROVENANCE_KEYS = ("cdso_twin_version", "python_version", *LIBRARIES, "git_commit", "git_dirty",
+                   "model_sets", "profile_files")
+
+
+# ------------------------------------------------------------------------------- provenance
+
+
+@functools.lru_cache(maxsize=1)
+def library_versions() -> dict[str, str]:
+    """cdso_twin, python and the libraries' versions ('' for one not installed)."""
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"cdso_twin_version": __version__, "python_version": platform.python_version()}
+    for key, dist in LIBRARIES.items():
+        try:
+            out[key] = version(dist)
+        except PackageNotFoundError:
+            out[key] = ""
+    return out
+
+
+def git_info(root: str | Path | None = None) -> tuple[str, str]:
+    """(commit, dirty) of the source tree of cdso_twin if it is a git checkout: the 40-hex HEAD
+    commit and 'true' / 'false' (tracked files modified, untracked files not counted); ('', '')
+    if it is not a checkout or git cannot tell. Never raises."""
+    import subprocess
+
+    from . import REPO_ROOT
+
+    root = Path(root) if root is not None else REPO_ROOT
+    if not (root / ".git").exists():
+        return "", ""
+    env = dict(os.environ, GIT_OPTIONAL_LOCKS="0", LC_ALL="C")   # read-only: no index refresh lock
+
+    def git(*args: str) -> str | None:
+        try:
+            r = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10,
+                               env=env, stdin=subprocess.DEVNULL)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return r.stdout if r.returncode == 0 else None
+
+    commit = (git("rev-parse", "HEAD") or "").strip()
+    if not re.fullmatch(r"[0-9a-f]{40}", commit):
+        return "", ""
+    status = git("status", "--porcelain", "--untracked-files=no")
+    return commit, ("" if status is None else ("true" if status.strip() else "false"))
+
+
+def profile_files(sc) -> dict[str, dict[str, str]]:
+    """The rig's wheel and roller profiles by name (an absolute path reduced to its file name)
+    with the sha256 of their file ('' for the built-in standard profiles S1002 and 60E1, or a file
+    that cannot be found)."""
+    from .scenario import file_sha256
+
+    out = {}
+    c3 = getattr(sc.rig, "contact3d", None)
+    for key in ("wheel_profile", "roller_profile"):
+        ref = str(getattr(c3, key, "") or "")
+        if not ref:
+            continue
+        sha = ""
+        if ref not in ("S1002", "60E1"):
+            sha = file_sha256(_profile_path(ref))
+            if Path(ref).is_absolute():
+                ref = Path(ref).name
+        out[f"rig.contact3d.{key}"] = {"name": ref, "sha256": sha}
+    return out
+
+
+def _profile_path(ref: str) -> Path:
+    p = Path(ref)
+    if p.is_absolute():
+        return p
+    try:
+        from .resources import find_profile
+        found, _ = find_profile(ref)
+        if found is not None:
+            return Path(found)
+    except ImportError:
+        pass
+    from . import MODELS_DIR
+    return MODELS_DIR / p
+
+
+def provenance(sc=None) -> dict[str, str]:
+    """Root attributes recording what produced a run: versions of cdso_twin, python and the
+    libraries, the git commit and dirty flag of the source tree ('' if not a checkout), and, for a
+    scenario ``sc``, its parameter sets and profiles by name with the sha256 of their files. No
+    machine path."""
+    out = dict(library_versions())
+    out["git_commit"], out["git_dirty"] = git_info()
+    if sc is not None:
+        out["model_sets"] = json.dumps(sc.model_sets(), sort_keys=True)
+        out["profile_files"] = json.dumps(profile_files(sc), sort_keys=True)
+    return out
+
+
+#: an absolute path (at least two components, not preceded by a word character as in 'rad/s')
+_ABS_PATH = re.compile(r"(?<![\w.~])/(?:[^/\s'\"(),:;]+/)+([^/\s'\"(),:;]+)")
+
+
+def strip_paths(text: str) -> str:
+    """``text`` with every absolute path reduced to its file name (for messages written to a run
+    file, which must not record the machine's paths)."""
+    return _ABS_PATH.sub(r"\1", text) if text else text
+
+
+def run_attrs(res) -> dict:
+    """The root attributes of the run file of :class:`cdso_twin.hil.RunResult` ``res``."""
+    sc = res.scenario
+    attrs = {
+        "Conventions": "CF-1.10",
+        "title": f"cdso_twin run '{sc.name}' on the {res.plant} plant",
+        "scenario": sc.text,
+        "parameters": sc.parameters_json(),
+        "plant": res.plant,
+        "status": res.status,
+        "error": strip_paths(res.error),
+        "wall_time_s": float(res.wall_time_s),
+        "validity": res.validity,
+        "validity_reasons": json.dumps(list(res.validity_reasons)),
+        "validity_criteria": json.dumps(res.validity_criteria, sort_keys=True),
+        "monitored": json.dumps(list(res.monitored)),
+        "not_monitored": json.dumps(list(res.not_monitored)),
+    }
+    attrs.update(provenance(sc))
+    return attrs
+
+
+# ------------------------------------------------------------------------------- layout
+
+
+def _signal_table(signal_info: dict | None) -> dict:
+    """name -> (unit, columns, description): the HIL core's and the 3D plant's tables, updated by
+    ``signal_info`` (a run's own, ``RunResult.signal_info``)."""
+    from .hil import SIGNALS
+    from .rig3d import SIGNALS_3D
+
+    table = dict(SIGNALS)
+    table.update(SIGNALS_3D)
+    table.update(signal_info or {})
+    return table
+
+
+def signal_dims(name: str, arr: np.ndarray) -> tuple[str, ...]:
+    """Dimension names of a recorded signal (SIGNAL_DIMS, else by its column count)."""
+    if name in SIGNAL_DIMS:
+        return SIGNAL_DIMS[name]
+    if arr.ndim == 1:
+        return (TIME_DIM,)
+    if arr.ndim == 2 and arr.shape[1] in _DIMS_BY_COLUMNS:
+        return TIME_DIM, _DIMS_BY_COLUMNS[arr.shape[1]]
+    return (TIME_DIM, *(f"{name}_dim{i}" for i in range(1, arr.ndim)))
+
+
+def _prepare(name: str, arr, ncol: int) -> np.ndarray:
+    """The array as stored: (0, ncol) for an empty per-column signal, int8 for an integer state."""
+    a = np.asarray(arr)
+    if a.size == 0 and a.ndim == 1 and ncol:
+        a = a.reshape(0, ncol)
+    if name in FLAGS and a.dtype.kind == "f" and np.all(np.isfinite(a)) and np.array_equal(a, np.round(a)) \
+            and (a.size == 0 or (a.min() >= -128 and a.max() <= 127)):
+        a = a.astype(np.int8)
+    return a
+
+
+def _signal_attrs(name: str, info, dtype) -> dict:
+    unit, _, desc = tuple(info)
+    attrs = {"units": unit, "long_name": desc or name, "unit": unit, "description": desc}
+    if name in FLAGS:
+        values, meanings = FLAGS[name]
+        attrs["flag_values"] = np.asarray(values, dtype=dtype)
+        attrs["flag_meanings"] = meanings
+    return attrs
+
+
+def _layout(signals: dict, signal_info: dict | None, events=None):
+    """(coordinates, variables): name -> (dims, array, attrs), shared by the file writer and
+    :func:`to_xarray` so that both give the same dataset."""
+    from .safety import EVENT_DTYPE
+
+    table = _signal_table(signal_info)
+    if "t" not in signals:
+        raise ValueError("the signals have no time 't'")
+    t_unit, _, t_desc = table.get("t", ("s", 0, "time"))
+    coords: dict[str, tuple] = {TIME_DIM: ((TIME_DIM,), np.asarray(signals["t"], dtype=np.float64),
+                                           {"units": t_unit or "s", "long_name": t_desc or "time",
+                                            "unit": t_unit or "s", "description": t_desc or "time"})}
+    variables: dict[str, tuple] = {}
+    for name, arr in signals.items():
+        if name == "t":
+            continue
+        if name in COORDINATES or name in (TIME_DIM, EVENT_DIM, "events", "signals", "summary"):
+            raise ValueError(f"signal name {name!r} is reserved in a run file")
+        info = table.get(name, ("", 0, ""))
+        a = _prepare(name, arr, int(info[1]))
+        dims = signal_dims(name, a)
+        variables[name] = (dims, a, _signal_attrs(name, info, a.dtype))
+        for i, d in enumerate(dims[1:], start=1):
+            if d in coords:
+                continue
+            if d in COORDINATES:
+                coords[d] = ((d,), *COORDINATES[d])
+            else:
+                coords[d] = ((d,), np.arange(a.shape[i], dtype=np.int32),
+                             {"units": "1", "long_name": f"column of {name}"})
+    if events is not None:
+        ev = np.asarray(events, dtype=EVENT_DTYPE) if len(events) else np.zeros(0, EVENT_DTYPE)
+        coords[EVENT_DIM] = ((EVENT_DIM,), np.arange(len(ev), dtype=np.int32), dict(EVENT_ATTRS))
+        variables["events"] = ((EVENT_DIM,), ev, dict(EVENTS_ATTRS))
+    return coords, variables
+
+
+def to_xarray(signals: dict, signal_info: dict | None = None, attrs: dict | None = None, events=None):
+    """The signals as an ``xarray.Dataset``, the same one ``xarray.open_dataset(run_file,
+    engine="h5netcdf")`` gives: coordinates ``time`` (the signal 't', s), ``wheelset`` (1..4),
+    ``roller`` ('1L' ... '4R'), ``link_force`` (3D); every signal with CF ``units`` and
+    ``long_name``; integer states int8 with ``flag_values`` / ``flag_meanings``; the ``events``
+    table (dimension ``event``) if ``events`` is given; ``attrs`` as the dataset's attributes.
+
+    ``signal_info``: name -> (unit, columns, description), default the HIL core's and the 3D
+    plant's tables. xarray is imported here (an optional dependency)."""
+    import xarray as xr
+
+    coords, variables = _layout(signals, signal_info, events)
+    return xr.Dataset({k: xr.Variable(d, a, dict(at)) for k, (d, a, at) in variables.items()},
+                      coords={k: xr.Variable(d, a, dict(at)) for k, (d, a, at) in coords.items()},
+                      attrs=dict(attrs or {}))
+
+
+def run_to_xarray(res):
+    """:func:`to_xarray` of a :class:`cdso_twin.hil.RunResult`: its signals, events and the
+    root attributes of its run file."""
+    return to_xarray(res.signals, dict(getattr(res, "signal_info", None) or {}), run_attrs(res), res.events)
+
+
+def summary_to_xarray(summary: dict):
+    """The summary as an ``xarray.Dataset`` of scalars with ``units`` and ``long_name`` (as
+    ``xarray.open_dataset(run_file, engine="h5netcdf", group="summary")``, without the group's
+    attributes)."""
+    import xarray as xr
+
+    fields = summary_fields()
+    return xr.Dataset({k: xr.Variable((), float(v), _summary_attrs(k, fields)) for k, v in summary.items()})
+
+
+def _summary_attrs(key: str, fields: dict) -> dict:
+    label, unit = fields.get(key, (key, ""))
+    return {"units": unit, "long_name": label}
+
+
+# ------------------------------------------------------------------------------- writing and reading
+
+
+def _chunks(shape: tuple[int, ...]) -> tuple[int, ...]:
+    return (max(1, min(shape[0], CHUNK_ROWS)), *shape[1:])
+
+
+def _create(f, name: str, data: np.ndarray, attrs: dict, unlimited: bool = False):
+    kw = {}
+    if data.dtype.kind != "U" and data.dtype.names is None and (data.size or unlimited):
+        kw = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
+    if data.dtype.kind == "U":
+        import h5py
+        data = np.array(data, dtype=h5py.string_dtype())
+    if unlimited:
+        kw["maxshape"] = (None,) * data.ndim
+    if data.ndim and ("compression" in kw or unlimited):
+        kw["chunks"] = _chunks(data.shape)
+    d = f.create_dataset(name, data=data, **kw)
+    for k, v in attrs.items():
+        d.attrs[k] = v
+    return d
+
 
 def write_run(path: str | Path, res) -> Path:
     """Write a :class:`cdso_twin.hil.RunResult` to ``path`` (atomic rename)."""
-    import json
-
     import h5py
 
-    from .hil import SIGNALS
-    from .safety import EVENT_DTYPE
-
-    table = dict(SIGNALS, **getattr(res, "signal_info", {}))
+    coords, variables = _layout(res.signals, dict(getattr(res, "signal_info", None) or {}), res.events)
+    attrs = run_attrs(res)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     try:
         with h5py.File(tmp, "w") as f:
-            f.attrs["scenario"] = res.scenario.text
-            f.attrs["parameters"] = res.scenario.parameters_json()
-            f.attrs["cdso_twin_version"] = __version__
-            f.attrs["plant"] = res.plant
-            f.attrs["status"] = res.status
-            f.attrs["error"] = res.error
-            f.attrs["wall_time_s"] = res.wall_time_s
-            f.attrs["validity"] = res.validity
-            f.attrs["validity_reasons"] = json.dumps(list(res.validity_reasons))
-            f.attrs["validity_criteria"] = json.dumps(res.validity_criteria, sort_keys=True)
-            f.attrs["monitored"] = json.dumps(list(res.monitored))
-            f.attrs["not_monitored"] = json.dumps(list(res.not_monitored))
-            ev = np.asarray(res.events, dtype=EVENT_DTYPE) if len(res.events) else np.zeros(0, EVENT_DTYPE)
-            f.create_dataset("events", data=ev, maxshape=(None,))
-            g = f.create_group("signals")
-            for name, arr in res.signals.items():
-                unit, _, desc = table.get(name, ("", 0, ""))
-                d = g.create_dataset(name, data=arr, compression="gzip", compression_opts=4, shuffle=True)
-                d.attrs["unit"] = unit
-                d.attrs["description"] = desc
+            for k, v in attrs.items():
+                f.attrs[k] = v
+            scales = {}
+            for dimid, (name, (_, data, at)) in enumerate(coords.items()):
+                d = _create(f, name, data, at, unlimited=(name == EVENT_DIM))
+                d.make_scale(name)
+                d.attrs["_Netcdf4Dimid"] = np.int32(dimid)
+                scales[name] = d
+            for name, (dims, data, at) in variables.items():
+                d = _create(f, name, data, at, unlimited=(name == "events"))
+                for i, dim in enumerate(dims):
+                    d.dims[i].attach_scale(scales[dim])
+            g = f.create_group("signals")                    # the layout of older files, as links
+            for name in res.signals:
+                g[name] = h5py.SoftLink("/" + (TIME_DIM if name == "t" else name))
             s = f.create_group("summary")
             fields = summary_fields()
             for k, v in res.summary.items():
                 s.attrs[k] = float(v)
+                d = s.create_dataset(k, data=float(v))
+                for a, val in _summary_attrs(k, fields).items():
+                    d.attrs[a] = val
             s.attrs["units"] = json.dumps({k: fields.get(k, ("", ""))[1] for k in res.summary}, sort_keys=True)
         os.replace(tmp, path)
     finally:
@@ -77,19 +412,54 @@ def write_run(path: str | Path, res) -> Path:
     return path
 
 
+def _str(v):
+    return v.decode() if isinstance(v, bytes) else v
+
+
+def _scale_name(d) -> str:
+    """The dimension name of a dimension scale (its NAME attribute, else its dataset name)."""
+    return _str(d.attrs.get("NAME", b"")) or d.name.rsplit("/", 1)[-1]
+
+
 def read_run(path: str | Path) -> dict:
-    """Read a run file back: {'attrs': {...}, 'signals': {...}, 'units': {...}, 'summary': {...},
-    'events': structured array (cdso_twin.safety.EVENT_DTYPE)}."""
+    """Read a run file back (this layout or the older one with the datasets in /signals)::
+
+        {'attrs': root attributes, 'signals': name -> array (float64 as recorded, 't' included),
+         'units': name -> unit, 'descriptions': name -> description, 'dims': name -> dimension
+         names, 'summary': key -> float, 'summary_units': key -> unit,
+         'events': structured array (cdso_twin.safety.EVENT_DTYPE),
+         'provenance': the provenance attributes present (see PROVENANCE_KEYS)}"""
     import h5py
 
     with h5py.File(path, "r") as f:
-        return {
-            "attrs": {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()},
-            "signals": {k: f["signals"][k][()] for k in f["signals"]},
-            "units": {k: f["signals"][k].attrs["unit"] for k in f["signals"]},
-            "summary": {k: float(v) for k, v in f["summary"].attrs.items() if k != "units"},
-            "events": f["events"][()] if "events" in f else np.zeros(0),
-        }
+        g = f["signals"]
+        signals, units, descriptions, dims = {}, {}, {}, {}
+        for k in g:
+            d = g[k]
+            a = d[()]
+            if k in FLAGS and a.dtype.kind in "iu":
+                a = a.astype(np.float64)                     # recorded as float64, stored as int8
+            signals[k] = a
+            units[k] = _str(d.attrs.get("units", d.attrs.get("unit", "")))
+            descriptions[k] = _str(d.attrs.get("description", d.attrs.get("long_name", "")))
+            dims[k] = (_scale_name(d),) if d.is_scale else \
+                tuple(_str(dim.label) or (_scale_name(dim[0]) if len(dim) else "") for dim in d.dims)
+        attrs = {k: _str(v) for k, v in f.attrs.items()}
+        summary = {}
+        for k, v in f["summary"].attrs.items():
+            if k != "units":
+                try:
+                    summary[k] = float(v)
+                except (TypeError, ValueError):
+                    pass
+        try:
+            summary_units = json.loads(f["summary"].attrs.get("units", "{}"))
+        except (TypeError, ValueError):
+            summary_units = {}
+        events = f["events"][()] if "events" in f else np.zeros(0)
+    return {"attrs": attrs, "signals": signals, "units": units, "descriptions": descriptions, "dims": dims,
+            "summary": summary, "summary_units": summary_units, "events": events,
+            "provenance": {k: attrs[k] for k in PROVENANCE_KEYS if k in attrs}}
 
 
 #: summary key -> (label, unit) of the metrics a run file's /summary holds, in display order;
@@ -108,6 +478,7 @@ SUMMARY_FIELDS: dict[str, tuple[str, str]] = {
     "max_wsp_active_fraction": ("largest fraction of time a WSP channel is active", "1"),
     "n_warn_events": ("safety warn events", "1"),
     "n_trip_events": ("safety trip events", "1"),
+    "n_events_dropped": ("safety events not stored (beyond 10000)", "1"),
     "wall_time_s": ("wall time", "s"),
     "real_time_factor": ("wall / simulated time", "1"),
 }

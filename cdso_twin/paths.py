@@ -26,6 +26,9 @@ from .params import ParameterError
 
 #: longest file name most file systems accept (bytes)
 NAME_MAX = 255
+#: characters the files written beside an output file add to its name: 'x.h5' -> 'x_normal_forces.png'
+#: (the longest figure name), 'x.h5.tmp' (the atomic write)
+DERIVED_EXTRA = 16
 
 
 def _nearest_existing(path: Path) -> Path:
@@ -61,7 +64,8 @@ def _check_folder_path(folder: Path, key: str, shown: Path) -> None:
     """``folder`` is (or can be created as) a writable folder; ``shown`` is the path to name."""
     existing = _nearest_existing(folder)
     if not existing.is_dir():
-        what = "a file" if existing.is_file() else "not a folder"
+        what = ("a file" if existing.is_file() else "a broken symbolic link" if existing.is_symlink()
+                else "something other than a folder")
         if existing == folder:
             raise ParameterError(key, str(shown), f"'{existing}' is {what}, not a folder")
         raise ParameterError(key, str(shown), f"'{existing}' is {what}, so no folder can be made under it")
@@ -84,8 +88,9 @@ def check_output_file(path: str | Path, suffixes: tuple[str, ...] = (".h5",), ke
         raise ParameterError(key, str(path), "is not a file name")
     if suffixes and path.suffix.lower() not in suffixes:
         raise ParameterError(key, str(path), f"the output file must end in {' or '.join(suffixes)}")
-    if len(os.fsencode(path.name)) + 8 > NAME_MAX:        # + '.tmp.png' of the atomic write
-        raise ParameterError(key, str(path), "the file name is too long")
+    if len(os.fsencode(path.name)) + DERIVED_EXTRA > NAME_MAX:
+        raise ParameterError(key, str(path), f"the file name is too long (the files written beside it add up to "
+                                             f"{DERIVED_EXTRA} characters; at most {NAME_MAX} in all)")
     if os.path.lexists(path):
         if path.is_dir():
             raise ParameterError(key, str(path), "is an existing folder, not a file")
@@ -108,12 +113,13 @@ def is_replacing(path: str | Path) -> bool:
 
 
 def check_safe_name(name: str, source: str, key: str = "name") -> str:
-    """``name`` is usable as a single file name (no folder part, not empty, not '.' or '..')."""
-    bad = (not name or name.strip() != name or name in (".", "..") or any(c in name for c in "/\\\0")
-           or any(ord(c) < 32 for c in name))
-    if bad or len(os.fsencode(name)) + 16 > NAME_MAX:
+    """``name`` is usable as a single file name: the scenario's own rule
+    (:func:`cdso_twin.scenario.name_problem`), so that a name ``check`` accepts never fails later."""
+    from .scenario import name_problem
+    why = name_problem(name)
+    if why:
         raise ParameterError(source, key, f"{name!r} is not usable as a file name for the default "
-                                          "output: rename it or give --out")
+                                          f"output ({why}): rename it or give --out")
     return name
 
 
@@ -122,6 +128,6 @@ def default_output(root: str | Path, name: str, suffix: str, source: str, key: s
     check_safe_name(name, source, key)
     root = Path(root)
     out = root / f"{name}{suffix}"
-    if out.resolve().parent != root.resolve():
+    if out.parent != root:                     # (not resolved: a symlinked results/<name>.h5 is fine)
         raise ParameterError(source, key, f"{name!r} would write outside '{root}': rename it or give --out")
     return out

@@ -39,10 +39,7 @@ def _rotation(view: str) -> np.ndarray:
 def render_plant(plant, path: str | Path, view: str = "iso", size=(960, 540), zoom: float | None = None,
                  title: str = "") -> Path:
     """Write a PNG of the 3D plant in its current state; returns the path."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure     # no pyplot: the caller's backend is left alone
 
     SC = plant.SC
     vs = SC.visualizationSettings
@@ -65,14 +62,13 @@ def render_plant(plant, path: str | Path, view: str = "iso", size=(960, 540), zo
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.png")
-    fig = plt.figure(figsize=(size[0] / 100, size[1] / 100), dpi=100)
+    fig = Figure(figsize=(size[0] / 100, size[1] / 100), dpi=100)
     ax = fig.add_axes([0, 0, 1, 1])
     ax.imshow(img)
     ax.axis("off")
     if title:
         ax.text(0.5, 0.97, title, transform=ax.transAxes, ha="center", va="top", fontsize=10)
     fig.savefig(tmp, dpi=100)
-    plt.close(fig)
     os.replace(tmp, path)
     return path
 

@@ -39,10 +39,7 @@ def _cell(text: str) -> str:
 
 def write_report(index_path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
     """Write the Markdown table, the CSV and the bar charts; returns the files written."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .output import subplots             # no pyplot: the caller's backend is left alone
 
     idx = read_index(index_path)
     out = Path(out_dir) if out_dir else Path(index_path).parent
@@ -94,7 +91,7 @@ def write_report(index_path: str | Path, out_dir: str | Path | None = None) -> l
 
     for key, label, unit, suffix, title in METRICS:
         vals = [r[key] for r in rows]
-        fig, ax = plt.subplots(figsize=(max(6.0, 0.55 * len(rows) + 2), 4.2))
+        fig, ax = subplots(figsize=(max(6.0, 0.55 * len(rows) + 2), 4.2))
         xs = range(len(rows))
         colors = ["tab:gray" if r["case"] == (nominal or {}).get("id") else
                   "tab:red" if r["status"] != "completed" else
@@ -119,6 +116,5 @@ def write_report(index_path: str | Path, out_dir: str | Path | None = None) -> l
         fig.tight_layout()
         p = out / f"report_{suffix}.png"
         fig.savefig(p, dpi=110)
-        plt.close(fig)
         files.append(p)
     return files

@@ -52,10 +52,11 @@ import math
 import numpy as np
 from numba import njit
 
+from .contact.frames import rotation_matrix as _rotation
 from .contact.polach import PolachSet
 from .contact.profiles import Profile, rail_60e1, wheel_s1002
-from .contact.wheel_roller import (DIAG_SIZE, NCACHE, NCONT, ND, D, WheelRollerPair, _rotation,
-                                   tread_free_play, wheel_roller_kernel, wheel_roller_kernel_cached)
+from .contact.wheel_roller import (DIAG_SIZE, NCACHE, NCONT, ND, D, WheelRollerPair, tread_free_play,
+                                   wheel_roller_kernel, wheel_roller_kernel_cached)
 from .rig_reduced import RigParams, _drive, load_profile_ref
 from .safety import supervise_3d
 from .solver import SolverSettings, run_sampled
@@ -520,6 +521,7 @@ class Rig3DPlant:
         self.static_wheel_load = self.W_wheel
         self._y_ws = np.zeros(4)
         self._F_link = np.zeros(4)
+        self._F_rec = np.zeros(4)
         self.measure(exact=True)
 
     # ---- set-up helpers -------------------------------------------------------------------------
@@ -631,5 +633,5 @@ class Rig3DPlant:
         ch("T_lc")[r] = self.T_lc
         ch("y_contact")[r] = self.res[:, R_YC]
         ch("flange")[r] = self.res[:, R_FLANGE]
-        ch("F_link")[r] = self._F_link            # computed at this tick by supervise()
+        ch("F_link")[r] = link_forces_kernel(q, self._qt, self._ref, self._link_geom, self._F_rec)
         ch("omega_motor")[r] = self.omega_r

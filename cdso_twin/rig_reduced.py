@@ -88,20 +88,20 @@ class Contact3DParams(Validated):
 
 def load_profile_ref(ref: str, kind: str):
     """A profile reference: 'S1002' / '60E1' (None is returned: the built-in standard), else the
-    file (absolute, or relative to models/) read as a profile of ``kind``."""
-    from pathlib import Path
+    file (absolute, or relative to the shipped models/) read as a profile of ``kind``.
 
-    from . import MODELS_DIR
+    A scenario resolves a relative reference next to the parameter-set file (or the scenario) that
+    names it first and passes the file found there as an absolute path
+    (:func:`cdso_twin.scenario.load_scenario_data`, :mod:`cdso_twin.resources`)."""
+    from . import resources
     from .contact.profiles import ProfileError, read_profile
-    if ref in ("S1002", "60E1"):
+    if resources.is_builtin_profile(ref):
         if (ref == "S1002") != (kind == "wheel"):
             raise ProfileError(ref, f"is not a {kind} profile")
         return None
-    path = Path(ref)
-    if not path.is_absolute():
-        path = MODELS_DIR / path
-    if not path.is_file():
-        raise ProfileError(str(path), "profile file not found")
+    path, _ = resources.find_profile(ref)
+    if path is None:
+        raise ProfileError(ref, resources.profile_not_found(ref))
     prof = read_profile(path, kind=kind)
     if prof.kind != kind:
         prof = type(prof)(prof.y, prof.z, kind=kind, name=prof.name, meta=prof.meta)

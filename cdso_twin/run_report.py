@@ -18,6 +18,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -34,14 +35,58 @@ def _fmt(v: float) -> str:
     return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.4g}"
 
 
+REQUIRED_ATTRS = ("parameters", "plant", "status", "cdso_twin_version")
+
+
+def _read_checked(run_path: Path) -> tuple[dict, dict]:
+    """The run file and its parameters, or a ParameterError saying what is missing."""
+    from .params import ParameterError
+    try:
+        r = read_run(run_path)
+    except (OSError, KeyError, ValueError) as exc:
+        raise ParameterError(str(run_path), "", f"not a readable cdso_twin run file ({type(exc).__name__}: "
+                             f"{' '.join(str(exc).split())})") from None
+    missing = [k for k in REQUIRED_ATTRS if k not in r["attrs"]]
+    if missing:
+        raise ParameterError(str(run_path), "", f"not a cdso_twin run file: root attribute(s) "
+                             f"{', '.join(missing)} missing")
+    try:
+        params = json.loads(r["attrs"]["parameters"])
+        params["scenario"]["name"], params["scenario"]["test"]["transient_s"]
+        params["vehicle"]["r_w_m"], params["rig"]["r_r_m"]
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ParameterError(str(run_path), "parameters", f"unreadable parameters ({exc!r})") from None
+    return r, params
+
+
 def write_run_report(run_path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
-    """Write the report of one run file; returns the files written."""
+    """Write the report of one run file; returns the files written.
+
+    Every file is first written into a temporary folder beside them and moved into place when
+    all are complete: a report that fails half-way leaves nothing.
+    """
+    import shutil
+    import tempfile
+
     run_path = Path(run_path)
-    r = read_run(run_path)
-    a, s, summ, ev = r["attrs"], r["signals"], r["summary"], r["events"]
-    params = json.loads(a["parameters"])
+    r, params = _read_checked(run_path)
     out = Path(out_dir) if out_dir else run_path.parent
     out.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".report-", dir=out))
+    try:
+        written = _write(r, params, run_path, tmp)
+        final = []
+        for f in written:
+            dest = out / f.name
+            os.replace(f, dest)
+            final.append(dest)
+        return final
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _write(r: dict, params: dict, run_path: Path, out: Path) -> list[Path]:
+    a, s, summ, ev = r["attrs"], r["signals"], r["summary"], r["events"]
     stem = out / run_path.stem
     files: list[Path] = []
     fields = summary_fields()

@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from .controller import motor_torque_limit
 from .params import ParameterError, Validated, param
 
 
@@ -51,8 +52,8 @@ from .params import ParameterError, Validated, param
 class MonitorLimits(Validated):
     """Warn and trip thresholds of one monitor."""
 
-    warn: float = param(doc="a warn event when the value exceeds this")
-    trip: float = param(doc="the test is stopped when the value exceeds this")
+    warn: float = param(ge=0.0, doc="a warn event when the value exceeds this (every monitored value is >= 0)")
+    trip: float = param(ge=0.0, doc="the test is stopped when the value exceeds this")
     persist_s: float = param(0.0, unit="s", ge=0.0, doc="the value must stay beyond a threshold this long")
 
     def _check(self, source: str, prefix: str) -> None:
@@ -111,12 +112,16 @@ for _name, (_, _place, _, _) in MONITORS.items():
     _n += _COUNT[_place]
 #: number of monitored values (all monitors, all places)
 N_VALUES = _n
+#: value index -> (monitor, place index)
+_VALUE_OWNER = [(m, k) for m, (_, place, _, _) in MONITORS.items() for k in range(_COUNT[place])]
 # value offsets, as module constants for the kernels
 O_UNLOAD, O_YQ, O_FLANGE, O_LAT, O_SPEED, O_TLIM, O_POWER, O_LINK, O_CELL, O_SLIP = (
     _OFFSETS[k] for k in MONITORS)
 # columns of the work array: value, ticks beyond warn, ticks beyond trip, state (0 armed, 1 warned,
-# 2 tripped), auxiliary (the torque-limit timers), largest value seen
-W_VAL, W_NWARN, W_NTRIP, W_STATE, W_AUX, W_MAX = range(6)
+# 2 tripped), auxiliary (the torque-limit timers), largest value seen, new event of this tick
+# (1 warn, 2 trip; cleared by Supervisor.log)
+W_VAL, W_NWARN, W_NTRIP, W_STATE, W_AUX, W_MAX, W_NEW = range(7)
+N_WORK = 7
 # columns of the limits array: warn, trip, persistence (ticks), monitored (1/0)
 L_WARN, L_TRIP, L_PERSIST, L_ON = range(4)
 
@@ -183,9 +188,11 @@ def _check(work, lim) -> int:
             work[m, W_NTRIP] = 0.0
         if st < 2.0 and work[m, W_NTRIP] > lim[m, L_PERSIST]:
             work[m, W_STATE] = 2.0
+            work[m, W_NEW] = 2.0
             new = 2
         elif st == 0.0 and work[m, W_NWARN] > lim[m, L_PERSIST]:
             work[m, W_STATE] = 1.0
+            work[m, W_NEW] = 1.0
             if new == 0:
                 new = 1
     return new
@@ -200,12 +207,7 @@ def _common(omega_w, omega_r, T_motor, T_lc, N_lc, c, work, dt, r_w, r_r):
         wr = omega_r[i]
         a = abs(wr)
         work[O_SPEED + i, W_VAL] = a / omega_max
-        if a >= omega_max:
-            lim = 0.0
-        elif a <= omega_base:
-            lim = T_nom
-        else:
-            lim = T_nom * omega_base / a
+        lim = motor_torque_limit(wr, T_nom, omega_base, omega_max)
         tm = T_motor[i]
         if abs(tm) >= 0.995 * lim or a >= omega_max:
             work[O_TLIM + i, W_AUX] += dt
@@ -278,7 +280,7 @@ class Supervisor:
     def __init__(self, p: SafetyParams, plant: str, dt: float, rig, r_w: float, r_r: float):
         self.p, self.plant, self.dt = p, plant, dt
         self.lim = limits_array(p, plant, dt)
-        self.work = np.zeros((N_VALUES, 6))
+        self.work = np.zeros((N_VALUES, N_WORK))
         self.on, self.off = monitored(plant)
         if not p.enabled:
             self.on, self.off = [], list(MONITORS)
@@ -290,7 +292,6 @@ class Supervisor:
         self.consts[9] = math.tan(math.radians(p.flange_angle_deg))
         self.consts[10] = rig.links.rating_N
         self.events: list[tuple] = []
-        self._logged = np.zeros(N_VALUES)
         self.trip: tuple | None = None
         self.dropped = 0
 
@@ -298,23 +299,20 @@ class Supervisor:
         self.consts[7] = Q0
 
     def log(self, t: float) -> None:
-        """Log the state changes of the last check (called only when it reported one)."""
-        st = self.work[:, W_STATE]
-        for m, (unit, place, _, _) in MONITORS.items():
-            o, n = _OFFSETS[m], _COUNT[place]
-            for k in range(n):
-                j = o + k
-                if st[j] > self._logged[j]:
-                    level = "trip" if st[j] == 2.0 else "warn"
-                    limit = self.lim[j, L_TRIP if level == "trip" else L_WARN]
-                    ev = (t, m, level, float(self.work[j, W_VAL]), float(limit), unit, place_label(m, k))
-                    if level == "trip" and self.trip is None:
-                        self.trip = ev
-                    if len(self.events) < self.MAX_EVENTS:
-                        self.events.append(ev)
-                    else:
-                        self.dropped += 1
-        self._logged[:] = st
+        """Log the events the last check reported (called only when it reported one)."""
+        new = self.work[:, W_NEW]
+        for j in np.nonzero(new)[0]:
+            m, k = _VALUE_OWNER[j]
+            level = "trip" if new[j] == 2.0 else "warn"
+            limit = self.lim[j, L_TRIP if level == "trip" else L_WARN]
+            ev = (t, m, level, float(self.work[j, W_VAL]), float(limit), MONITORS[m][0], place_label(m, k))
+            if level == "trip" and self.trip is None:
+                self.trip = ev
+            if len(self.events) < self.MAX_EVENTS:
+                self.events.append(ev)
+            else:
+                self.dropped += 1
+        new[:] = 0.0
 
     def events_array(self) -> np.ndarray:
         return np.array([(t, m.encode(), lv.encode(), v, lim, u.encode(), pl.encode())

@@ -1,7 +1,9 @@
 """Scenarios: the experiment (speed, brake demand, adhesion, end condition) as typed data.
 
 A scenario TOML names the parameter sets it uses in ``[models]`` (a name resolves to
-``models/<name>.toml``; a path ending in ``.toml`` is taken relative to the scenario file) and may
+``<name>.toml`` or ``models/<name>.toml`` beside the scenario, else to the shipped set
+``models/<name>.toml``: :mod:`cdso_twin.resources`; a path ending in ``.toml`` is taken relative to
+the scenario file) and may
 override any of their keys in a section of the same name::
 
     name = "nominal_braking"
@@ -24,6 +26,7 @@ each as ``notice: ...`` and goes on. Rules: docs/parameters.md.
 from __future__ import annotations
 
 import copy
+import hashlib
 import json
 import math
 import unicodedata
@@ -31,7 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import MODELS_DIR
+from . import resources
 from .adhesion import AdhesionParams
 from .controller import ControllerParams
 from .estimator import EstimatorParams
@@ -179,9 +182,12 @@ class Scenario:
     safety: SafetyParams
     text: str
     path: str
+    #: parameter-set kind -> the file it was read from (a path on this machine: not written to run files)
     sources: dict[str, str]
     #: dotted keys the scenario file (its own sections) or --set gave explicitly, e.g. "test.x_disp_m"
     set_keys: tuple[str, ...] = ()
+    #: parameter-set kind -> sha256 of its file's bytes when the scenario was loaded
+    source_sha256: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for kind, cls in {"spec": ScenarioSpec, **MODEL_KINDS}.items():
@@ -205,15 +211,38 @@ class Scenario:
         return 1.0 / self.spec.hil.rate_hz
 
     def parameters(self) -> dict[str, Any]:
-        """Every resolved parameter as plain data."""
+        """Every resolved parameter as plain data; ``sources`` gives each parameter set by name
+        with the sha256 of its file (no machine path: see :meth:`model_sets`)."""
         out = {"scenario": to_dict(self.spec)}
         for kind in MODEL_KINDS:
             out[kind] = to_dict(getattr(self, kind))
-        out["sources"] = dict(self.sources)
+        out["sources"] = self.model_sets()
+        return out
+
+    def model_sets(self) -> dict[str, dict[str, str]]:
+        """kind -> {"name": ..., "sha256": ...} of each parameter set read: the name as the scenario
+        gives it in ``[models]`` (a bare name of models/, or a .toml path relative to the scenario;
+        an absolute path is reduced to its file name), the sha256 of the file's bytes ('' if
+        unknown)."""
+        out: dict[str, dict[str, str]] = {}
+        for kind, src in self.sources.items():
+            ref = str(getattr(self.spec.models, kind, "") or Path(src).stem)
+            if Path(ref).is_absolute():
+                ref = Path(ref).name
+            sha = self.source_sha256.get(kind) or file_sha256(src)
+            out[kind] = {"name": ref, "sha256": sha}
         return out
 
     def parameters_json(self) -> str:
         return json.dumps(self.parameters(), indent=1, sort_keys=True)
+
+
+def file_sha256(path: str | Path) -> str:
+    """sha256 (hex) of a file's bytes, '' if it cannot be read."""
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return ""
 
 
 def _deep_merge(base: dict, over: dict) -> dict:
@@ -227,11 +256,54 @@ def _deep_merge(base: dict, over: dict) -> dict:
 
 
 def resolve_model_path(ref: str, scenario_dir: Path) -> Path:
-    """A parameter-set reference: a bare name in models/, or a .toml path relative to the scenario."""
-    if ref.endswith(".toml"):
-        p = Path(ref)
-        return p if p.is_absolute() else (scenario_dir / p)
-    return MODELS_DIR / f"{ref}.toml"
+    """The file of a parameter-set reference in a scenario's ``[models]``.
+
+    A bare name is looked for as ``<scenario dir>/<name>.toml``, then
+    ``<scenario dir>/models/<name>.toml``, then in the shipped sets (:mod:`cdso_twin.resources`);
+    a reference ending in ``.toml`` is a path relative to the scenario (or absolute). Returns the
+    first file that exists, else the first place searched (not a file: the caller reports
+    :func:`cdso_twin.resources.model_not_found`, which lists every place searched).
+    """
+    found = resources.find_model(ref, scenario_dir)
+    if found is not None:
+        return found
+    first = resources.model_candidates(ref, scenario_dir)[0]
+    return first if isinstance(first, Path) else Path(str(first))
+
+
+#: profile-file keys of a parameter-set kind: resolved relative to the file that names them
+PROFILE_KEYS: dict[str, tuple[str, ...]] = {"rig": ("contact3d.wheel_profile", "contact3d.roller_profile")}
+
+
+def _resolve_profiles(kind: str, table: dict, folders: list[Path], source: str, prefix: str) -> dict:
+    """``table`` (a parameter set's TOML data, or a scenario's overrides of it) with its relative
+    profile-file references resolved: the first of ``folders``, then the shipped models/. A file
+    found outside the shipped models becomes an absolute path (so the plant reads the same file);
+    a shipped one keeps its reference. A file found nowhere is a ParameterError listing the places."""
+    out = table
+    for dotted in PROFILE_KEYS.get(kind, ()):
+        *parents, leaf = dotted.split(".")
+        node = table
+        for part in parents:
+            node = node.get(part) if isinstance(node, dict) else None
+        if not isinstance(node, dict) or not isinstance(node.get(leaf), str):
+            continue                                          # absent, or a wrong type: from_mapping says
+        ref = node[leaf]
+        if resources.is_builtin_profile(ref) or not ref.strip():
+            continue
+        found, shipped = resources.find_profile(ref, folders)
+        key = f"{prefix}.{dotted}" if prefix else dotted
+        if found is None:
+            raise ParameterError(source, key, resources.profile_not_found(ref, folders))
+        if shipped:
+            continue
+        if out is table:
+            out = copy.deepcopy(table)
+        target = out
+        for part in parents:
+            target = target[part]
+        target[leaf] = str(found.absolute())
+    return out
 
 
 def load_scenario_data(data: dict, source: str, text: str = "", scenario_dir: Path | None = None) -> Scenario:
@@ -243,12 +315,18 @@ def load_scenario_data(data: dict, source: str, text: str = "", scenario_dir: Pa
     spec = from_mapping(ScenarioSpec, top, source)
     resolved: dict[str, Any] = {}
     sources: dict[str, str] = {}
+    sha: dict[str, str] = {}
     for kind, cls in MODEL_KINDS.items():
         ref = getattr(spec.models, kind)
         path = resolve_model_path(ref, scenario_dir)
         if not path.is_file():
-            raise ParameterError(source, f"models.{kind}", f"parameter set '{ref}' not found ({path})")
+            raise ParameterError(source, f"models.{kind}", resources.model_not_found(ref, scenario_dir))
         base = read_toml(path)
+        if kind in PROFILE_KEYS:                             # profile files: next to the set file first
+            try:
+                base = _resolve_profiles(kind, base, [path.parent], str(path), "")
+            except ParameterError as exc:
+                raise with_line(exc, path.read_text(encoding="utf-8")) from None
         try:
             from_mapping(cls, base, str(path))                  # the file alone must be valid
         except ParameterError as exc:
@@ -256,11 +334,14 @@ def load_scenario_data(data: dict, source: str, text: str = "", scenario_dir: Pa
         over = data.get(kind, {})
         if not isinstance(over, dict):
             raise ParameterError(source, kind, "must be a table (section) of overrides")
+        if kind in PROFILE_KEYS and over:                    # an override: next to the scenario first
+            over = _resolve_profiles(kind, over, [scenario_dir, path.parent], source, kind)
         resolved[kind] = from_mapping(cls, _deep_merge(base, over), source, prefix=kind) if over else \
             from_mapping(cls, base, str(path))
         sources[kind] = str(path)
+        sha[kind] = file_sha256(path)
     return Scenario(spec=spec, text=text, path=source, sources=sources, set_keys=dotted_keys(data),
-                    **resolved)                            # Scenario checks the consistency
+                    source_sha256=sha, **resolved)                            # Scenario checks the consistency
 
 
 def dotted_keys(data: dict, prefix: str = "") -> tuple[str, ...]:

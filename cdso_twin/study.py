@@ -58,8 +58,8 @@ from pathlib import Path
 from typing import Any, Callable
 
 from . import __version__
-from .params import ParameterError, field_meta, from_mapping, param, read_toml, with_line
-from .scenario import MODEL_KINDS, Scenario, ScenarioSpec, load_scenario_data
+from .params import ParameterError, Validated, from_mapping, param, read_toml, with_line
+from .scenario import Scenario, ignored_keys, load_scenario_data
 
 #: summary metrics copied into the study index and the report
 INDEX_METRICS = ("stopping_distance_m", "stopping_time_s", "max_abs_e_c_after_transient",
@@ -68,13 +68,14 @@ INDEX_METRICS = ("stopping_distance_m", "stopping_time_s", "max_abs_e_c_after_tr
 
 
 @dataclass(frozen=True)
-class StudyHeader:
+class StudyHeader(Validated):
     """Top-level keys of a study file."""
 
     name: str = param(doc="study name (default output folder results/<name>/)")
     scenario: str = param(doc="base scenario file, relative to the study file")
     description: str = param("", doc="free text")
-    plant: str = param("reduced", choices=("reduced", "3d"), doc="plant model of every case")
+    plant: str = param("3d", choices=("reduced", "3d"),        # "3d": cdso_twin.hil.DEFAULT_PLANT
+                       doc="plant model of every case (default 3d, as for cdso-twin run)")
     case_wall_time_limit_s: float = param(900.0, unit="s", gt=0.0, doc="a case running longer is stopped as failed")
 
 
@@ -127,17 +128,6 @@ def _assign(data: dict, dotted: str, value: Any) -> None:
     node[parts[-1]] = value
 
 
-def _ignored_keys(keys, plant: str) -> tuple[str, ...]:
-    out = []
-    for key in keys:
-        head, _, rest = key.partition(".")
-        cls = MODEL_KINDS.get(head)
-        meta = field_meta(cls, rest) if cls is not None else field_meta(ScenarioSpec, key)
-        if meta and meta.get("plants") and plant not in meta["plants"]:
-            out.append(key)
-    return tuple(out)
-
-
 _CASE_KEYS = {"id", "set", "note"}
 _TOP_KEYS = {"case", "grid", "monte_carlo"}
 
@@ -165,8 +155,12 @@ def load_study(path: str | Path) -> Study:
         if case.id in seen:
             raise ParameterError(src, "case.id", f"duplicate case id '{case.id}'")
         seen.add(case.id)
-        if not case.id or any(c in case.id for c in "/\\ \t"):
-            raise ParameterError(src, "case.id", f"'{case.id}' is not usable as a file name")
+        if (not case.id or case.id.startswith(".") or ".." in case.id
+                or any(c in "/\\" or c.isspace() or not c.isprintable() for c in case.id)):
+            raise ParameterError(src, "case.id", f"'{case.id}' is not usable as a file name (<id>.h5: no path "
+                                 "separators, whitespace, control characters, '..' or leading '.')")
+        if case.id == "index":
+            raise ParameterError(src, "case.id", "'index' is reserved: index.h5 is the study's own index")
         scen = json.loads(json.dumps(base))           # deep copy of plain TOML data
         for key, value in case.assignments:
             _assign(scen, key, value)
@@ -176,7 +170,7 @@ def load_study(path: str | Path) -> Study:
             keys = [k for k, _ in case.assignments]
             where = f"{src} [case '{case.id}']" if exc.key in keys else exc.source
             raise ParameterError(where, exc.key, exc.reason) from None
-        case = Case(case.id, case.assignments, case.note, _ignored_keys([k for k, _ in case.assignments],
+        case = Case(case.id, case.assignments, case.note, ignored_keys([k for k, _ in case.assignments],
                                                                          header.plant))
         study.cases.append(case)
         study.scenarios[case.id] = sc
@@ -386,8 +380,8 @@ def run_case(sc: Scenario, plant: str, out_file: str, wall_time_limit_s: float, 
             return _failed(f"cannot write the case file: {type(exc).__name__}: {exc}", time.perf_counter() - t0)
         return {"status": res.status, "error": res.error, "summary": dict(res.summary),
                 "wall_time_s": time.perf_counter() - t0, "file": out.name,
-                "validity": str(getattr(res, "validity", "") or ""),
-                "validity_reasons": [str(r) for r in (getattr(res, "validity_reasons", None) or [])]}
+                "validity": res.validity,
+                "validity_reasons": list(res.validity_reasons)}
     finally:
         try:
             running.unlink(missing_ok=True)
@@ -602,7 +596,7 @@ def _check_case_file(path: Path, sc: Scenario, plant: str) -> tuple[dict | None,
         return None, f"{path.name} cannot be read ({exc})"
     a = info["attrs"]
     if a.get("status") not in KEPT_STATUSES:
-        return None, f"{path.name} holds a {a.get('status') or 'unfinished'} run"
+        return None, f"{path.name} holds a run that is {a.get('status') or 'unfinished'}"
     ver = a.get("cdso_twin_version", "an unknown version")
     if ver != __version__:
         return None, f"written by cdso_twin {ver}, now {__version__}"
@@ -665,6 +659,9 @@ def _plan(study: Study, out: Path, index: StudyIndex, say: Callable[[str], None]
                 elif not why and rec.get("inputs_sha256") != want:
                     why = ("the index record has no input hash (written by an older cdso_twin)"
                            if not rec.get("inputs_sha256") else "the index record does not match its case file")
+                elif not why and info["attrs"].get("status") != rec["status"]:
+                    why = (f"the index says {rec['status']} but {case_file.name} holds a run that is "
+                           f"{info['attrs'].get('status')}")
                 if not why:
                     continue
         elif case_file.exists():
@@ -681,14 +678,19 @@ def _plan(study: Study, out: Path, index: StudyIndex, say: Callable[[str], None]
     return pending
 
 
-def _clean_folder(out: Path) -> None:
-    """Remove what only a running study leaves: temporary files and case markers."""
-    for pattern in ("*.tmp", "*" + RUNNING_SUFFIX, "*" + TIMEOUT_SUFFIX):
-        for p in out.glob(pattern):
-            try:
+def _clean_folder(out: Path, study: Study) -> None:
+    """Remove what only a running study leaves, and only its own: the temporary files and markers
+    of its cases and of its index (a user's other files in the folder are left alone)."""
+    names = ["index.h5.tmp"]
+    for c in study.cases:
+        names += [f"{c.id}.h5.tmp", c.id + RUNNING_SUFFIX, c.id + TIMEOUT_SUFFIX]
+    for name in names:
+        p = out / name
+        try:
+            if p.is_file() or p.is_symlink():
                 p.unlink()
-            except OSError:
-                pass
+        except OSError:
+            pass
 
 
 def check_study_folder(study: Study, out_dir: str | Path, resume: bool) -> None:
@@ -733,7 +735,7 @@ def run_study(study: Study, out_dir: str | Path, executor: Executor | None = Non
             print(msg, flush=True)
 
     out.mkdir(parents=True, exist_ok=True)
-    _clean_folder(out)
+    _clean_folder(out, study)
     run = None
     try:
         pending = _plan(study, out, index, say) if resume else list(study.cases)
@@ -757,7 +759,7 @@ def run_study(study: Study, out_dir: str | Path, executor: Executor | None = Non
             bar.close()
         if run is not None:
             run.close()
-        _clean_folder(out)
+        _clean_folder(out, study)
     return index_path
 
 

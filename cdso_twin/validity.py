@@ -21,7 +21,8 @@ The verdict is ``invalid`` if any criterion exceeds its invalid threshold, else 
 any exceeds its degraded threshold, else ``valid``; every exceeded criterion gives a reason.
 A criterion that cannot be evaluated (no samples after the transient, no brake demand) is listed
 as not evaluated and does not make a run valid by itself: a run with no sample after the
-transient is ``invalid`` ("nothing to judge").
+transient is ``invalid`` ("nothing to judge"), and so is a run with a non-finite value in a
+judged signal after the transient.
 """
 
 from __future__ import annotations
@@ -71,6 +72,8 @@ CRITERIA: dict[str, tuple[str, str]] = {
 }
 
 VERDICTS = ("valid", "degraded", "invalid")
+#: the signals the criteria read
+_JUDGED = ("omega_ws", "e_omega", "e_c", "T_motor", "omega_r", "mu_mis", "mu_sim")
 
 
 @dataclass
@@ -87,10 +90,9 @@ def motor_at_limit(T_motor: np.ndarray, omega_r: np.ndarray, T_nom: float, omega
                    omega_max: float, tol: float = 0.995) -> np.ndarray:
     """Boolean (n, 8): the motor at its torque envelope (cdso_twin.controller.motor_torque_limit)
     or at its maximum speed."""
-    w = np.abs(omega_r)
-    lim = np.where(w <= omega_base, T_nom, T_nom * omega_base / np.maximum(w, 1e-12))
-    lim = np.where(w >= omega_max, 0.0, lim)
-    return (np.abs(T_motor) >= tol * lim) | (w >= omega_max)
+    from .controller import motor_torque_limits
+    lim = motor_torque_limits(np.ascontiguousarray(omega_r, dtype=float), T_nom, omega_base, omega_max)
+    return (np.abs(T_motor) >= tol * lim) | (np.abs(omega_r) >= omega_max)
 
 
 def evaluate(signals: dict[str, np.ndarray], p: ValidityParams, *, transient_s: float, t_end: float,
@@ -114,6 +116,11 @@ def evaluate(signals: dict[str, np.ndarray], p: ValidityParams, *, transient_s: 
         values["adhesion_gap"] = float(np.max(np.abs(signals["mu_mis"][sel] - signals["mu_sim"][sel])))
     reasons: list[str] = []
     worst = 0
+    if sel.any():                        # a NaN must not hide an error as "not evaluated"
+        bad = [k for k in _JUDGED if k in signals and not np.all(np.isfinite(signals[k][sel]))]
+        if bad:
+            worst = 2
+            reasons.append(f"non-finite values in {', '.join(bad)} after the transient: the run cannot be judged")
     for key, (label, formula) in CRITERIA.items():
         th: Thresholds = getattr(p, key)
         v = values[key]

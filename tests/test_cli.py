@@ -132,13 +132,12 @@ def test_replacing_an_output_file_is_a_notice(tmp_path, capfd):
 def test_exit_code_rules():
     ns = types.SimpleNamespace
     assert cli.run_exit_code(ns(status="completed", validity="valid")) == 0
-    assert cli.run_exit_code(ns(status="completed", validity="")) == 0           # not evaluated
-    assert cli.run_exit_code(ns(status="completed")) == 0
+    assert cli.run_exit_code(ns(status="completed", validity="")) == 3           # not judged is not valid
     assert cli.run_exit_code(ns(status="completed", validity="degraded")) == 3
     assert cli.run_exit_code(ns(status="completed", validity="invalid")) == 3
     assert cli.run_exit_code(ns(status="failed", validity="valid")) == 1
     assert cli.run_exit_code(ns(status="tripped", validity="invalid")) == 4
-    assert cli.run_exit_code(ns(status="interrupted")) == 130
+    assert cli.run_exit_code(ns(status="interrupted", validity="")) == 130
 
     def summ(status, validity=None, not_run=0):
         return {"status": status, "validity": validity or {}, "not_run": not_run}
@@ -147,6 +146,7 @@ def test_exit_code_rules():
     assert cli.study_exit_code(summ({"completed": 2, "tripped": 1}, {"valid": 2, "invalid": 1})) == 3
     assert cli.study_exit_code(summ({"completed": 3}, {"valid": 2, "degraded": 1})) == 3
     assert cli.study_exit_code(summ({"completed": 2}, {"valid": 2}, not_run=1)) == 1
+    assert cli.study_exit_code(summ({"completed": 2}, {"valid": 1, "not evaluated": 1})) == 3
 
 
 def test_run_help_lists_the_exit_codes(capsys):
@@ -202,22 +202,17 @@ def test_interrupt_guard_stops_the_loop_and_restores_the_handler(monkeypatch):
     assert signal.getsignal(signal.SIGINT) is before
 
 
-def test_report_of_a_run_file_dispatches_to_the_run_report(tmp_path, monkeypatch, capfd):
+def test_report_of_a_run_file_writes_the_run_report(tmp_path, capfd):
     run = tmp_path / "run.h5"
-    with h5py.File(run, "w") as f:
-        f.create_group("signals")["t"] = [0.0]
-    calls = []
-    fake = types.ModuleType("cdso_twin.run_report")
-
-    def write_run_report(run_path, out_dir=None):
-        calls.append((Path(run_path), out_dir))
-        return [Path(run_path).with_suffix(".md")]
-
-    fake.write_run_report = write_run_report
-    monkeypatch.setitem(sys.modules, "cdso_twin.run_report", fake)
-    assert main(["report", str(run)]) == 0
+    assert main(["run", NOMINAL, "--plant", "reduced", "--set", "test.speed_kmh=20", "--no-plots", "--no-progress",
+                 "--out", str(run)]) == 0
+    capfd.readouterr()
+    assert main(["report", str(run), "--out", str(tmp_path / "rep")]) == 0
     out, err = _err_lines(capfd)
-    assert calls == [(run, None)] and str(run.with_suffix(".md")) in out and err == []
+    assert err == [] and str(tmp_path / "rep" / "run_report.md") in out
+    md = (tmp_path / "rep" / "run_report.md").read_text()
+    assert "status: **completed**" in md and "HIL validity: **valid**" in md
+    assert not [p for p in (tmp_path / "rep").iterdir() if p.name.startswith(".report-")]
 
 
 def _sigint_run(tmp_path, delay_s):

@@ -5,7 +5,6 @@ directory, so default outputs (results/...) would show up there."""
 
 from __future__ import annotations
 
-import importlib.util
 import os
 from pathlib import Path
 
@@ -17,7 +16,6 @@ from cdso_twin.cli import main
 
 NOMINAL = (SCENARIOS_DIR / "nominal_braking.toml").as_posix()
 FAST = ["--plant", "reduced", "--set", "test.speed_kmh=20", "--no-progress", "--no-plots"]
-HAS_RUN_REPORT = importlib.util.find_spec("cdso_twin.run_report") is not None
 
 
 # ------------------------------------------------------------------------------- fixtures of a case
@@ -204,8 +202,7 @@ CASES = [
     ("run-unknown-option", lambda d: ["run", NOMINAL, "--fast"], ["unrecognized arguments", "--fast"]),
     ("no-command", lambda d: [], ["required"]),
 ]
-if not HAS_RUN_REPORT:
-    CASES.append(("report-run-file", lambda d: ["report", _run_file(d)], ["run.h5", "is a run file"]))
+CASES.append(("report-malformed-run-file", lambda d: ["report", _run_file(d)], ["run.h5", "cdso_twin run file"]))
 
 
 def _snapshot(root: Path) -> dict:
@@ -263,7 +260,7 @@ def test_probe_is_honest_for_root(tmp_path, monkeypatch):
     assert not (tmp_path / "a").exists() and not list(tmp_path.iterdir())
 
 
-@pytest.mark.parametrize("name", ["../../x", "../x", "a/b", "", ".", "..", "a\\b", " x", "x\n"])
+@pytest.mark.parametrize("name", ["../../x", "../x", "a/b", "", ".", "..", "a\\b", ".hidden", "x\n"])
 def test_default_output_stays_inside_results(tmp_path, monkeypatch, name):
     """The CLI's own check of results/<name>.h5, whatever cdso_twin.scenario accepts."""
     from cdso_twin.params import ParameterError
@@ -274,3 +271,12 @@ def test_default_output_stays_inside_results(tmp_path, monkeypatch, name):
         default_output("results", name, ".h5", "s.toml")
     assert default_output("results", "nominal_braking", ".h5", "s.toml") == Path("results/nominal_braking.h5")
     assert not list(tmp_path.iterdir())
+
+
+def test_default_output_may_be_a_symlink(tmp_path, monkeypatch):
+    from cdso_twin.paths import default_output
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "results").mkdir()
+    (tmp_path / "elsewhere.h5").write_bytes(b"")
+    (tmp_path / "results" / "nominal.h5").symlink_to(tmp_path / "elsewhere.h5")
+    assert default_output("results", "nominal", ".h5", "s.toml") == Path("results/nominal.h5")

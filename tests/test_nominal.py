@@ -93,3 +93,13 @@ def test_same_seed_same_numbers_other_seed_other_noise(tmp_path):
             outs.append(f["signals/C_hat_s"][()])
     np.testing.assert_array_equal(outs[0], outs[1])
     assert not np.array_equal(outs[0], outs[2])
+
+
+def test_headline_figures_of_the_reduced_plant(run):
+    """Regression values of the README's headline (measured 301.2 m, 0.0742 rad/s, 1745 N m).
+    Tolerances: what numba/BLAS round-off on another machine may move (0.1 % of the distance, 5 %
+    of the error maxima, which sit on single samples); a change beyond them is a change of the model."""
+    m = run[1]["summary"]
+    assert m["stopping_distance_m"] == pytest.approx(301.2, abs=0.3)
+    assert m["max_abs_e_omega_after_transient"] == pytest.approx(0.0742, rel=0.05)
+    assert m["max_abs_e_c_after_transient"] == pytest.approx(1745.0, rel=0.05)

@@ -87,6 +87,14 @@ def test_solver_step_against_ten_times_smaller_step():
     assert np.abs(ha[t > 0.05, 13:21] - hb[t > 0.05, 13:21]).max() < 10.0   # N
 
 
-def test_static_wheel_loads_are_the_vehicle_weight():
-    pl = ReducedRigPlant(RIG, VEH, DT, 10.0, SolverSettings())
-    assert pl.N_c.sum() == pytest.approx(VEH.mass_kg * G_ACC)
+def test_a_brake_beyond_the_rig_adhesion_slides_at_coulomb_friction():
+    """Macro-slip: a brake torque the contact cannot carry (2 r_w mu_rig N < |C|) locks the wheel
+    on its spinning rollers, and the contact force saturates at Coulomb friction mu_rig N of the
+    static wheel load (Polach k_A = 1: F -> mu N at large creep)."""
+    v0, C = 40 / 3.6, -40e3                      # 2 r_w mu N = 2 * 0.445 * 0.3 * 88.3 kN = 23.6 kN m
+    pl, hist = _run(v0, np.full(4, C), np.zeros(8), 0.5)          # rollers coasting (no motor torque)
+    N = VEH.mass_kg * G_ACC / 8
+    assert np.all(pl.omega_w < 0.05 * v0 / VEH.r_w_m)                # the wheels have (nearly) locked
+    assert np.all(-pl.omega_r * RIG.r_r_m > 0.3 * v0)                # on rollers still turning
+    assert np.all(pl.T_c <= RIG.mu_rig * N * (1 + 1e-9))
+    assert np.all(pl.T_c > 0.9 * RIG.mu_rig * N)

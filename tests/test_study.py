@@ -24,6 +24,7 @@ ROOT = Path(__file__).resolve().parent.parent
 SMALL = f'''
 name = "small"
 scenario = "{NOMINAL}"
+plant = "reduced"
 case_wall_time_limit_s = 300.0
 [[case]]
 id = "nominal"
@@ -214,6 +215,7 @@ def test_diverging_case_is_recorded_and_the_others_complete(tmp_path):
     text = f'''
 name = "div"
 scenario = "{NOMINAL}"
+plant = "reduced"
 [[case]]
 id = "ok"
 set = {{ "test.speed_kmh" = 10.0 }}

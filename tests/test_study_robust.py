@@ -31,7 +31,7 @@ NOMINAL = (SCENARIOS_DIR / "nominal_braking.toml").as_posix()
 
 def study_text(cases: dict[str, dict], name: str = "robust", limit: float = 300.0, extra: str = "") -> str:
     """A study of the reduced plant; ``cases``: id -> set table (every case at 10 km/h unless set)."""
-    out = [f'name = "{name}"', f'scenario = "{NOMINAL}"', f"case_wall_time_limit_s = {limit}", extra]
+    out = [f'name = "{name}"', f'scenario = "{NOMINAL}"', 'plant = "reduced"', f"case_wall_time_limit_s = {limit}", extra]
     for cid, sets in cases.items():
         sets = {"test.speed_kmh": 10.0, **sets}
         out += ["[[case]]", f'id = "{cid}"',
@@ -314,7 +314,7 @@ def test_missing_base_scenario_names_the_study_file_and_key(tmp_path):
 
 
 def test_a_monte_carlo_only_study_loads(tmp_path, capsys):
-    p = write(tmp_path, f'name = "mc"\nscenario = "{NOMINAL}"\n[monte_carlo]\nn = 3\nseed = 1\n'
+    p = write(tmp_path, f'name = "mc"\nscenario = "{NOMINAL}"\nplant = "reduced"\n[monte_carlo]\nn = 3\nseed = 1\n'
                         'uniform = { "controller.sigma_s_rad" = [2.0, 10.0] }\n')
     assert [c.id for c in load_study(p).cases] == ["mc-0000", "mc-0001", "mc-0002"]
     assert main(["check", str(p)]) == 0
@@ -450,3 +450,30 @@ def test_summary_counts_failed_and_not_run_cases(done, tmp_path):
     assert s["status"] == {"completed": 1, "failed": 1}
     assert s["validity"].get("not evaluated", 0) >= 1
     assert format_index_summary(s).startswith("robust: 1/3 cases completed (1 failed, 1 not run)")
+
+
+def test_case_id_index_is_reserved(tmp_path):
+    with pytest.raises(ParameterError, match="'index' is reserved"):
+        load_study(write(tmp_path, study_text({"index": {}})))
+
+
+def test_study_leaves_a_users_other_files_alone(tmp_path):
+    study = load_study(write(tmp_path, study_text({"nominal": {}})))
+    out = tmp_path / "out"
+    out.mkdir()
+    for name in ("notes.tmp", "keep.running", "nominal.h5.tmp"):
+        (out / name).write_text("x")
+    run_study(study, out, workers=1, progress=False, on_case=lambda r: None)
+    assert (out / "notes.tmp").exists() and (out / "keep.running").exists()   # not the study's files
+    assert not (out / "nominal.h5.tmp").exists()                              # a stale temp of its own
+
+
+def test_resume_reruns_a_case_whose_file_disagrees_with_its_record(tmp_path):
+    study = load_study(write(tmp_path, study_text({"nominal": {}})))
+    out = tmp_path / "out"
+    run_study(study, out, workers=1, progress=False, on_case=lambda r: None)
+    with h5py.File(out / "nominal.h5", "a") as f:
+        f.attrs["status"] = "tripped"             # the file now says something else than the index
+    seen = []
+    run_study(study, out, workers=1, resume=True, progress=False, on_case=lambda r: seen.append(r["id"]))
+    assert seen == ["nominal"]

@@ -283,12 +283,10 @@ def test_notice_keys_the_plant_does_not_model(tmp_path):
     assert len(notes) == 1 and "vehicle_3d.k_py_N_m, rig.contact3d.laying_angle_inv" in notes[0]
 
 
-def test_ignored_keys_agrees_with_the_study_helper():
-    from cdso_twin.study import _ignored_keys
+def test_ignored_keys_of_the_reduced_plant():
     keys = ["test.x_disp_m", "rig.links.k_c_N_m", "controller.k_Nm", "vehicle_3d.k_py_N_m", "hil.rate_hz",
             "rig.sensors.encoder_bits", "test.settle_s"]
-    for plant in ("reduced", "3d"):
-        assert ignored_keys(keys, plant) == _ignored_keys(keys, plant)
+    assert ignored_keys(keys, "3d") == ()
     assert ignored_keys(keys, "reduced") == ("test.x_disp_m", "rig.links.k_c_N_m", "vehicle_3d.k_py_N_m",
                                              "test.settle_s")
 

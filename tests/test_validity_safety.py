@@ -128,7 +128,7 @@ def test_nadal_limit_published_value():
 
 def test_check_persistence_and_rearm():
     lim = np.zeros((S.N_VALUES, 4))
-    work = np.zeros((S.N_VALUES, 6))
+    work = np.zeros((S.N_VALUES, S.N_WORK))
     j = S.O_POWER
     lim[j] = (1.0, 2.0, 3, 1.0)                    # warn 1, trip 2, 3 ticks of persistence
     seq = [1.5, 1.5, 1.5, 0.5, 1.5, 1.5, 1.5, 1.5, 2.5, 2.5, 2.5, 2.5]
@@ -140,6 +140,32 @@ def test_check_persistence_and_rearm():
     # the second burst; the trip after more than 3 ticks beyond 2
     assert codes == [0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 2]
     assert work[j, S.W_MAX] == 2.5
+
+
+def test_a_warn_that_fires_again_is_logged_again():
+    sc = load_scenario(NOMINAL)
+    sup = S.Supervisor(sc.safety, "reduced", sc.dt, sc.rig, R_W, 0.725)
+    j = S.O_SPEED + 3                                 # roller 2R, warn 0.95, re-armed below 0.9025
+    codes = []
+    for k, v in enumerate([0.96, 0.96, 0.5, 0.96, 0.94, 0.97, 0.5, 0.991]):
+        sup.work[j, S.W_VAL] = v
+        code = S._check(sup.work, sup.lim)
+        codes.append(code)
+        if code:
+            sup.log(k * 0.1)
+    assert codes == [1, 0, 0, 1, 0, 0, 0, 2]
+    ev = sup.events_array()
+    assert list(ev["level"]) == [b"warn", b"warn", b"trip"]
+    assert list(ev["t"]) == pytest.approx([0.0, 0.3, 0.7])
+    assert set(ev["place"]) == {b"roller 2R"} and sup.trip[1] == "roller_overspeed"
+
+
+def test_a_nan_after_the_transient_makes_the_run_invalid():
+    s = _clean_signals()
+    s["mu_mis"][500, 2] = np.nan                      # e.g. 0/0 when a wheel lifts off
+    s["e_omega"][700, 1] = 10.0                       # an error the NaN must not hide
+    v = _verdict(s)
+    assert v.validity == "invalid" and any("non-finite values in mu_mis" in r for r in v.reasons)
 
 
 def test_monitors_per_plant():
@@ -234,7 +260,7 @@ def test_3d_kernel_flange_and_derailment_monitors():
     from cdso_twin.contact.wheel_roller import D, DIAG_SIZE, ND
     p = S.SafetyParams()
     lim = S.limits_array(p, "3d", 2e-4)
-    work = np.zeros((S.N_VALUES, 6))
+    work = np.zeros((S.N_VALUES, S.N_WORK))
     c = np.array([38500.0, 100.0, 141.0, 1.6e7, 1e5, 2.5e5, 2.78, 88290.0, 0.3, math.tan(math.radians(70)), 4e5])
     res = np.zeros((8, NRES))
     diag = np.zeros((8, DIAG_SIZE))

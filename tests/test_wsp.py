@@ -68,8 +68,18 @@ def test_logic_table_row(S, D, A, expected):
     assert wsp_logic(bool(S), bool(D), bool(A)) == expected
 
 
-def test_logic_table_is_complete():
-    assert {row[:3] for row in LOGIC_TABLE} == set(itertools.product((0, 1), repeat=3))
+@pytest.mark.parametrize("S, D, A", list(itertools.product((0, 1), repeat=3)))
+def test_a_slide_never_applies_the_brake(S, D, A):
+    """Safety property of the logic, over every input: with a speed (S) or deceleration (D)
+    criterion active the brake is released or held, never (re)applied; re-acceleration (A)
+    alone holds."""
+    cmd = wsp_logic(bool(S), bool(D), bool(A))
+    if S or D:
+        assert cmd in (HOLD, RELEASE)
+    if D and not A:
+        assert cmd == RELEASE
+    if A and not (S or D):
+        assert cmd == HOLD
 
 
 # --------------------------------------------------------------------------- parameters

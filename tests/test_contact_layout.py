@@ -1,0 +1,33 @@
+"""The contact package's module split: names, array layouts, rotation helper."""
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from cdso_twin.contact import detection, kernel, layout
+from cdso_twin.contact.frames import rotation_matrix
+
+
+def test_public_names_still_importable_from_wheel_roller():
+    from cdso_twin.contact.wheel_roller import (D, DAMPING_RAMP, DIAG_NAMES, DIAG_SIZE, I_ESTAR, NCACHE,  # noqa: F401
+                                                NCONT, ND, WheelRollerPair, contact_points,
+                                                contact_points_cached, generalized_forces,
+                                                make_force_user_function, tread_free_play,
+                                                wheel_roller_kernel, wheel_roller_kernel_cached)
+    assert (ND, NCONT, DIAG_SIZE, NCACHE) == (33, 4, 132, 25)
+    assert I_ESTAR == 13 and D["delta"] == 13
+
+
+def test_named_indices_match_the_name_tables():
+    for name, i in layout.D.items():
+        const = "D_" + {"a": "SEMI_A", "b": "SEMI_B", "A": "CURV_A", "B": "CURV_B"}.get(name, name.upper())
+        assert getattr(layout, const) == i, name
+    assert detection.NCAND * detection.L_SIZE <= layout.ND
+    assert detection.C_U_SCAN + detection.NCAND == detection.NCACHE
+    assert kernel.NQ == 7
+
+
+def test_rotation_matrix_is_exp_of_the_rotation_vector():
+    rng = np.random.default_rng(3)
+    for rv in [np.zeros(3), np.array([1e-8, -2e-8, 3e-9])] + [rng.normal(size=3) for _ in range(5)]:
+        R = np.array(rotation_matrix(*rv)).reshape(3, 3)
+        assert np.allclose(R, Rotation.from_rotvec(rv).as_matrix(), atol=1e-14)
