@@ -14,8 +14,14 @@ import time
 
 import numpy as np
 
-from cdso_twin.contact.wheel_roller import (DIAG_SIZE, NCACHE, WheelRollerPair, make_force_user_function,
-                                            wheel_roller_kernel, wheel_roller_kernel_cached)
+from cdso_twin.contact.wheel_roller import (
+    DIAG_SIZE,
+    NCACHE,
+    WheelRollerPair,
+    make_force_user_function,
+    wheel_roller_kernel,
+    wheel_roller_kernel_cached,
+)
 
 TARGET_US, AIM_US = 10.0, 3.0
 

@@ -17,7 +17,8 @@ from cdso_twin.scenario import load_scenario  # noqa: E402
 
 def main() -> None:
     sc = load_scenario(SCENARIOS_DIR / "nominal_braking.toml")
-    HILLoop(load_scenario(SCENARIOS_DIR / "nominal_braking.toml", ["test.speed_kmh=5"]), plant="reduced").run(progress=False)  # JIT warm-up
+    warm_up = load_scenario(SCENARIOS_DIR / "nominal_braking.toml", ["test.speed_kmh=5"])
+    HILLoop(warm_up, plant="reduced").run(progress=False)  # JIT warm-up
     t0 = time.perf_counter()
     res = HILLoop(sc, plant="reduced").run(progress=False)
     wall = time.perf_counter() - t0

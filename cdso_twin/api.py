@@ -39,8 +39,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .hil import DEFAULT_PLANT, PLANTS, SIGNALS, HILLoop, RunResult
+from .hil import SIGNALS, HILLoop, RunResult
 from .params import ParameterError, from_mapping, parse_override, read_toml, with_line
+from .plant import DEFAULT_PLANT, PLANTS
 from .scenario import MODEL_KINDS, Scenario, ScenarioSpec, dotted_keys, load_scenario_data, scenario_notices
 from .study import load_study, run_study
 
@@ -171,7 +172,7 @@ def _build(params: Mapping[str, Any], source: str, text: str, path: str, set_key
         if not isinstance(params.get(kind), Mapping):
             raise ParameterError(source, kind, "missing from the parameters")
         resolved[kind] = from_mapping(cls, dict(params[kind]), source, prefix=kind)
-    extra = {"source_sha256": dict(sha)} if sha and "source_sha256" in _SCENARIO_FIELDS else {}
+    extra: dict[str, Any] = {"source_sha256": dict(sha)} if sha and "source_sha256" in _SCENARIO_FIELDS else {}
     return Scenario(spec=spec, text=text, path=path, sources=dict(sources), set_keys=tuple(set_keys),
                     **extra, **resolved)
 
@@ -369,16 +370,17 @@ def plot(res: RunResult, *names: str) -> list:
     PNG suffix of the run figure ("adhesion", "e_c", ...) or the signal name.
     """
     if not names:
-        figs = run_figures(res)
-        for name, fig in figs.items():
+        by_name = run_figures(res)
+        for name, fig in by_name.items():
             fig.set_label(name)
-        return list(figs.values())
+        return list(by_name.values())
     unknown = [n for n in names if n not in res.signals or n == "t"]
     if unknown:
         import difflib
         hints = [f"{n!r}" + (f" (did you mean {c[0]!r}?)" if (c := difflib.get_close_matches(n, list(res.signals), 1))
                              else "") for n in unknown]
-        raise KeyError(f"no signal {', '.join(hints)} in this run; signals: {', '.join(k for k in res.signals if k != 't')}")
+        known = ", ".join(k for k in res.signals if k != "t")
+        raise KeyError(f"no signal {', '.join(hints)} in this run; signals: {known}")
     from .output import subplots
 
     info = dict(SIGNALS, **res.signal_info)
@@ -408,74 +410,8 @@ def plot(res: RunResult, *names: str) -> list:
 
 
 def run_figures(res: RunResult) -> dict:
-    """The run's figures as {name: Figure} (the names of the PNG suffixes): from
-    ``cdso_twin.output.run_figures`` where it exists, else built here as
-    ``cdso_twin.output.figures_from_signals`` draws them."""
-    from . import output
+    """The run's figures as {name: Figure} (the names of the PNG suffixes, see
+    :func:`cdso_twin.output.run_figures`)."""
+    from .output import run_figures as draw
 
-    fn = getattr(output, "run_figures", None)
-    if fn is not None:
-        return fn(res.signals, res.scenario.spec.test.transient_s, res.scenario.vehicle.r_w_m)
-    return _run_figures(res.signals, res.scenario.spec.test.transient_s, res.scenario.vehicle.r_w_m)
-
-
-def _run_figures(s: dict, transient_s: float, r_w: float) -> dict:
-    # the drawing of cdso_twin.output.figures_from_signals, returning the Figures instead of PNGs
-    from .output import subplots
-
-    t = s["t"]
-    out = {}
-    fig, ax = subplots(figsize=(8, 4.5))
-    ax.plot(t, s["mu_mis"][:, 0], label=r"$\mu_{mis}$ (rig)", lw=1.0)
-    ax.plot(t, s["mu_est"][:, 0], label=r"$\mu_{est}$ (estimator)", lw=0.6, alpha=0.7)
-    ax.plot(t, s["mu_sim"][:, 0], label=r"$\mu_{sim}$ (virtual vehicle)", lw=1.2)
-    ax.set(xlabel="t (s)", ylabel="adhesion coefficient (-)", title="Adhesion, wheelset I (paper Fig. 5a)")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    out["adhesion"] = fig
-    for key, unit, title in (("e_c", "N m", "Torque estimation error $e_c$ (paper Fig. 5b)"),
-                             ("e_omega", "rad/s", r"Angular speed error $e_\omega$ (paper Fig. 6a)")):
-        fig, ax = subplots(figsize=(8, 4.5))
-        for w in range(4):
-            ax.plot(t, s[key][:, w], lw=0.7, label=f"wheelset {w + 1}")
-        ax.axvline(transient_s, color="k", ls=":", lw=0.8, label="end of transient")
-        ax.set(xlabel="t (s)", ylabel=f"{key} ({unit})", title=title)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-        out[key] = fig
-    fig, (a1, a2) = subplots(2, 1, figsize=(8, 6.5), sharex=True, gridspec_kw={"height_ratios": [3, 1.4]})
-    a1.plot(t, s["v_vehicle"] * 3.6, "k", lw=1.4, label="vehicle")
-    a1.plot(t, s["V_ref"] * 3.6, "k:", lw=1.0, label=r"$V_{ref}$ (WSP)")
-    for w in range(4):
-        a1.plot(t, s["omega_w"][:, w] * r_w * 3.6, lw=0.7, label=f"wheelset {w + 1} (rig)")
-    a1.set(ylabel="speed (km/h)", title="Speeds and WSP activity")
-    a1.grid(alpha=0.3)
-    a1.legend(fontsize=8, ncol=2)
-    for w in range(4):
-        a2.step(t, s["wsp_command"][:, w] + 4 * (3 - w) / 4 * 1.2, where="post", lw=0.7)
-    a2.set(xlabel="t (s)", ylabel="WSP command", yticks=[])
-    a2.text(0.01, 0.85, "per wheelset (1 top): 0 apply, 1 hold, 2 release, 3 periodic",
-            transform=a2.transAxes, fontsize=7)
-    out["speeds"] = fig
-    if "y_disp" in s:
-        fig, (a1, a2) = subplots(2, 1, figsize=(8, 6.5), sharex=True)
-        for w in range(4):
-            a1.plot(t, s["y_disp"][:, w] * 1e3, lw=0.8, label=f"wheelset {w + 1}")
-        a1.set(ylabel="y_disp (mm)", title="Lateral displacement $y_{disp}$ on the rig (paper Fig. 6b)")
-        a1.grid(alpha=0.3)
-        a1.legend(fontsize=8)
-        a2.plot(t, s["x_disp"] * 1e3, "k", lw=0.9, label="x_disp (carbody)")
-        a2.set(xlabel="t (s)", ylabel="x_disp (mm)")
-        a2.grid(alpha=0.3)
-        a2.legend(fontsize=8)
-        out["displacements"] = fig
-        fig, ax = subplots(figsize=(8, 4.5))
-        for i in range(8):
-            ax.plot(t, s["N_c"][:, i] * 1e-3, lw=0.7, label=f"roller {i // 2 + 1}{'LR'[i % 2]}")
-        ax.set(xlabel="t (s)", ylabel="normal force (kN)", title="Wheel–roller normal forces")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, ncol=4)
-        out["normal_forces"] = fig
-    for fig in out.values():
-        fig.tight_layout()
-    return out
+    return draw(res.signals, res.scenario.spec.test.transient_s, res.scenario.vehicle.r_w_m)

@@ -19,6 +19,7 @@ from pathlib import Path
 from .contact.profiles import ProfileError
 from .params import ParameterError
 from .paths import check_output_dir, check_output_file, default_output
+from .plant import DEFAULT_PLANT, PLANT_REDUCED, PLANTS, REGISTRY
 
 #: top-level keys that make a TOML file a study rather than a scenario
 STUDY_KEYS = ("case", "grid", "monte_carlo")
@@ -146,7 +147,7 @@ class InterruptGuard:
         if self.interrupted:
             raise KeyboardInterrupt
 
-    def __enter__(self) -> "InterruptGuard":
+    def __enter__(self) -> InterruptGuard:
         self._hil.clear_interrupt()
         # (not in a thread, and not where SIGINT is ignored: a background job of a script)
         if (threading.current_thread() is threading.main_thread()
@@ -384,7 +385,8 @@ def _cmd_init(args: argparse.Namespace) -> int:
 
     folder = Path(args.dir)
     if folder.exists() and not folder.is_dir():
-        raise ParameterError(str(folder), "", "exists and is not a folder: init writes a starter scenario into a folder")
+        raise ParameterError(str(folder), "",
+                             "exists and is not a folder: init writes a starter scenario into a folder")
     name = resources.starter_name(folder)
     target = folder / f"{name}.toml"
     if os.path.lexists(target):
@@ -400,7 +402,7 @@ def _cmd_init(args: argparse.Namespace) -> int:
         raise ParameterError(str(target), "", "already exists: init never overwrites a file") from None
     print(f"wrote {target} (scenario '{name}': the nominal braking test, commented; edit it)")
     print(f"  check it:  cdso-twin check {target}")
-    print(f"  run it:    cdso-twin run {target} --plant reduced   (results/{name}.h5 and figures)")
+    print(f"  run it:    cdso-twin run {target} --plant {PLANT_REDUCED}   (results/{name}.h5 and figures)")
     return 0
 
 
@@ -426,9 +428,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "checked before anything runs.",
                        epilog=RUN_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     r.add_argument("scenario", help="scenario TOML file, e.g. scenarios/nominal_braking.toml")
-    r.add_argument("--plant", default="3d", choices=["3d", "reduced"],
-                   help="roller-rig plant model: 3d (Exudyn multibody rig and E464) or reduced "
-                        "(rotational dynamics only)")
+    r.add_argument("--plant", default=DEFAULT_PLANT, choices=list(PLANTS),
+                   help="roller-rig plant model: " + " or ".join(f"{e.name} ({e.description})"
+                                                                  for e in REGISTRY.values()))
     r.add_argument("--out", help="output HDF5 file (default results/<scenario name>.h5)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario or parameter key, e.g. --set adhesion.mu_c=0.06")
@@ -441,8 +443,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("scenario", help="scenario or study TOML file")
     c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario key (ignored, with a notice, for a study file)")
-    c.add_argument("--plant", default="3d", choices=["3d", "reduced"],
-                   help="plant the notices refer to (keys a plant does not model, ...), default 3d")
+    c.add_argument("--plant", default=DEFAULT_PLANT, choices=list(PLANTS),
+                   help=f"plant the notices refer to (keys a plant does not model, ...), default {DEFAULT_PLANT}")
     c.set_defaults(func=_cmd_check)
     st = sub.add_parser("study", help="run every case of a study file in parallel (one HDF5 file per case)",
                         description="Run every case of a study file in parallel: one run file per case and "

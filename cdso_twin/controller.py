@@ -1,4 +1,4 @@
-"""Sliding-mode roller controllers (paper 3.3, Eqs. 5–8; facts decisions 5–6).
+"""Sliding-mode roller controllers (paper 3.3, Eqs. 5–8; docs/decisions.md, decisions 5–6).
 
 Eight independent controllers, one per roller; each emulates half a wheelset (J_v/2, C_s/2,
 T_sim/2) standing on one roller of inertia J = J_r + J_mot:
@@ -7,7 +7,7 @@ T_sim/2) standing on one roller of inertia J = J_r + J_mot:
     u_cont = (R / r_v) * ( C_hat_s (1 - J_B / J_v) - (J_B / J_v) T_sim r_v )        (Eq. 6*)
     J_B    = J_v + J (r_v / R)^2                                                    (Eq. 7)
     u_disc = -k * Rfun(omega_ws - omega_hat_w)                                      (Eq. 8*)
-    Rfun(s) = sign(s) * min(1, sigma * max(0, |s| - delta))                         (facts 6)
+    Rfun(s) = sign(s) * min(1, sigma * max(0, |s| - delta))                      (decision 6)
 
 *Signs. Here u is the motor torque on the roller about the rig's +y axis (parallel to the wheel
 axle), T_sim is positive when it brakes the vehicle and C_hat_s is positive in the sense of the
@@ -18,7 +18,7 @@ writes T_sim as the force on the wheel along +x (the opposite sign) and a roller
 wheel's sense: the equations are the same law.
 
 The output is saturated at the motor capability |u| <= T_max(omega_r) (T_nom below base speed,
-constant power above it, zero beyond omega_max).
+constant power above it, zero beyond omega_max: the rig's motor, :func:`cdso_twin.rig.motor_torque_limit`).
 """
 
 from __future__ import annotations
@@ -28,7 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .constants import N_ROLLERS
 from .params import Validated, param
+from .rig import motor_torque_limit, motor_torque_limits  # noqa: F401  (the rig's motor envelope)
 
 
 @dataclass(frozen=True)
@@ -43,7 +45,7 @@ class ControllerParams(Validated):
 
 @njit(cache=True)
 def discontinuous_characteristic(s: float, delta: float, sigma: float) -> float:
-    """R(s) = sign(s) min(1, sigma max(0, |s| - delta))  (facts decision 6)."""
+    """R(s) = sign(s) min(1, sigma max(0, |s| - delta))  (docs/decisions.md, decision 6)."""
     a = abs(s) - delta
     if a <= 0.0:
         return 0.0
@@ -54,31 +56,10 @@ def discontinuous_characteristic(s: float, delta: float, sigma: float) -> float:
 
 
 @njit(cache=True)
-def motor_torque_limit(omega_r: float, T_nom: float, omega_base: float, omega_max: float) -> float:
-    """Torque capability (N m) of the direct-drive IPM motor at roller speed omega_r (rad/s)."""
-    w = abs(omega_r)
-    if w >= omega_max:
-        return 0.0
-    if w <= omega_base:
-        return T_nom
-    return T_nom * omega_base / w
-
-
-@njit(cache=True)
-def motor_torque_limits(omega_r: np.ndarray, T_nom: float, omega_base: float, omega_max: float) -> np.ndarray:
-    """:func:`motor_torque_limit` of every element of an array of roller speeds (rad/s)."""
-    flat = omega_r.ravel()
-    out = np.empty(flat.shape[0])
-    for i in range(flat.shape[0]):
-        out[i] = motor_torque_limit(flat[i], T_nom, omega_base, omega_max)
-    return out.reshape(omega_r.shape)
-
-
-@njit(cache=True)
 def _control(T_sim, omega_ws, omega_hat_w, C_hat_s, omega_r, J_v, J, R, r_v, k, delta, sigma,
              use_cont, T_nom, omega_base, omega_max, u_out, s_out):
     J_B = J_v + J * (r_v / R) ** 2
-    for i in range(8):
+    for i in range(N_ROLLERS):
         ws = i // 2
         u = 0.0
         if use_cont:
@@ -101,7 +82,7 @@ class RollerControllers:
     C_hat_s (4,) N m (wheelset torque estimates) from the estimator; omega_r (8,) rad/s for the
     motor envelope. Outputs: ``u`` (8,) N m, ``s`` (8,) rad/s.
 
-    Each controller takes half of its wheelset's estimated torque, C_hat_s / 2 (facts decision 5),
+    Each controller takes half of its wheelset's estimated torque, C_hat_s / 2 (docs/decisions.md, decision 5),
     not its own roller's share: a wheelset stands on two rollers, and in the mode where the two
     rollers turn against each other the wheelset acts as a fixed counter-body, so a roller's own
     estimate would see its motor torque straight through the load cell (C_hat_roller ~ u r_v / R)

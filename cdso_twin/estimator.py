@@ -1,4 +1,4 @@
-"""Rig sensors and the torque estimator (paper 3.4, Eqs. 9–10; facts decision 7).
+"""Rig sensors and the torque estimator (paper 3.4, Eqs. 9–10; docs/decisions.md, decision 7).
 
 Sensors (what a real rig measures, never the true wheel states):
 
@@ -28,18 +28,7 @@ import numpy as np
 from numba import njit
 
 from .params import Validated, param
-
-
-@dataclass(frozen=True)
-class SensorParams(Validated):
-    """Roller-rig sensors."""
-
-    encoder_bits: int = param(24, ge=8, le=32, doc="absolute encoder resolution (bits per revolution)")
-    load_cell_noise_N: float = param(50.0, unit="N", ge=0.0, doc="load-cell noise, standard deviation per axis")
-    load_cell_range_x_N: float = param(1.0e5, unit="N", gt=0.0,
-                                       doc="measuring range of a load cell, longitudinal (+-)")
-    load_cell_range_z_N: float = param(2.5e5, unit="N", gt=0.0,
-                                       doc="measuring range of a load cell, vertical (+-)")
+from .rig import SensorParams  # noqa: F401  (the rig's sensors: [sensors] of models/cdso_rig.toml)
 
 
 @dataclass(frozen=True)

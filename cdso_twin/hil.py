@@ -35,15 +35,20 @@ import math
 import numbers
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from . import validity as _validity
+from .constants import G_ACC
 from .controller import RollerControllers
 from .estimator import RigSensors, TorqueEstimator
+from .metrics import AFTER_TRANSIENT_MAXIMA
+from .plant import DEFAULT_PLANT, PLANTS, Plant, make_plant  # noqa: F401  (PLANTS: reached from here too)
 from .safety import Supervisor
 from .scenario import Scenario
-from .vehicle import G_ACC, VirtualVehicle
+from .vehicle import VirtualVehicle
 from .wsp import WSP
 
 #: run statuses: the run reached standstill / stopped with an error / was stopped by the rig safety
@@ -163,7 +168,7 @@ class RunResult:
     #: summary keys that measure the machine, not the run: left out of :meth:`equals` by default
     TIMING_KEYS = ("wall_time_s", "real_time_factor")
 
-    def differences(self, other: "RunResult", timing: bool = False) -> list[str]:
+    def differences(self, other: RunResult, timing: bool = False) -> list[str]:
         """What differs between two runs, one line per difference ([] if :meth:`equals`).
 
         Compared: plant, status, error, the scenario's parameters (``Scenario.parameters()``:
@@ -219,7 +224,7 @@ class RunResult:
             out.append(f"wall_time_s: {self.wall_time_s!r} != {other.wall_time_s!r}")
         return out
 
-    def equals(self, other: "RunResult", timing: bool = False) -> bool:
+    def equals(self, other: RunResult, timing: bool = False) -> bool:
         """The same run result: see :meth:`differences` for what is compared (``==`` is
         ``equals(other)``, without the wall time)."""
         return not self.differences(other, timing=timing)
@@ -229,7 +234,7 @@ class RunResult:
             return NotImplemented
         return self.equals(other)
 
-    __hash__ = None                     # mutable, compared by value
+    __hash__ = None  # type: ignore[assignment]   # mutable, compared by value: not hashable
 
     def __repr__(self) -> str:
         t = self.signals.get("t")
@@ -250,7 +255,7 @@ class RunResult:
         from .api import summary_with_units
         return summary_with_units(self)
 
-    def save(self, path, figures: bool = False) -> "Path":
+    def save(self, path, figures: bool = False) -> Path:
         """Write the run file (``cdso_twin.output.write_run``: HDF5, atomic); ``figures=True`` also
         writes the PNG figures beside it, as ``cdso-twin run`` does. Returns the path."""
         from .output import write_figures, write_run
@@ -303,7 +308,7 @@ def _array_difference(a: np.ndarray, b: np.ndarray) -> str:
     return "values differ"
 
 
-def _info(res: "RunResult") -> dict:
+def _info(res: RunResult) -> dict:
     """Unit, columns and description of each recorded signal."""
     table = dict(SIGNALS, **res.signal_info)
     return {k: tuple(table.get(k, ("", 0, ""))) for k in res.signals}
@@ -314,36 +319,16 @@ def _events(ev) -> np.ndarray:
     return np.asarray(ev, dtype=EVENT_DTYPE) if len(ev) else np.zeros(0, EVENT_DTYPE)
 
 
-def make_plant(sc: Scenario, kind: str):
-    """Build the plant of the given kind: '3d' (cdso_twin.rig3d) or 'reduced' (cdso_twin.rig_reduced)."""
-    v0 = sc.spec.test.speed_kmh / 3.6
-    if kind == "reduced":
-        from .rig_reduced import ReducedRigPlant
-        return ReducedRigPlant(sc.rig, sc.vehicle, sc.dt, v0, sc.solver)
-    if kind == "3d":
-        from .rig3d import Rig3DPlant
-        t = sc.spec.test
-        return Rig3DPlant(sc.rig, sc.vehicle, sc.vehicle_3d, sc.dt, v0, sc.solver,
-                          x_disp=t.x_disp_m, y_disp=t.y_disp_m, z_disp=t.z_disp_m)
-    raise ValueError(f"unknown plant '{kind}' (available: {', '.join(PLANTS)})")
-
-
-#: the plant models behind ``--plant``
-PLANTS = ("3d", "reduced")
-
-#: the plant of ``cdso-twin run``, ``cdso_twin.run``, ``HILLoop`` and study files when none is named
-DEFAULT_PLANT = "3d"
-
-
 class HILLoop:
-    """One braking test: the blocks of the HIL core wired around a plant."""
+    """One braking test: the blocks of the HIL core wired around a plant (``plant``: a name of
+    the registry cdso_twin.plant.REGISTRY; the plant has the interface cdso_twin.plant.Plant)."""
 
     def __init__(self, sc: Scenario, plant: str = DEFAULT_PLANT):
         self.sc = sc
         dt = sc.dt
         v0 = sc.spec.test.speed_kmh / 3.6
         veh, rig = sc.vehicle, sc.rig
-        self.plant = make_plant(sc, plant)
+        self.plant: Plant = make_plant(sc, plant)
         self.plant_kind = plant
         #: recorded signals: the HIL core's and the plant's own (the 3D plant's displacements, ...)
         self.signals = dict(SIGNALS, **self.plant.signals)
@@ -435,7 +420,7 @@ class HILLoop:
         C_brake = -1e3 * test.brake_torque_kNm
         stop_v = test.stop_speed_kmh / 3.6
         veh, pl, L, sup = self.vehicle, self.plant, self.L, self.supervisor
-        state = {"k": 0, "status": "running", "error": "", "t_stop": math.nan, "x_stop": math.nan,
+        state: dict[str, Any] = {"k": 0, "status": "running", "error": "", "t_stop": math.nan, "x_stop": math.nan,
                  "t_hil_end": math.nan}
         try:
             self._initialise(C_brake)
@@ -645,8 +630,9 @@ def _progress(enabled: bool, total: float, name: str):
 
 def summarize(s: dict[str, np.ndarray], sc: Scenario, t_stop: float, x_stop: float,
               t_hil_end: float | None = None) -> dict[str, float]:
-    """Summary metrics of a run (see README, "Outputs"), over the HIL phase (up to t_hil_end: a
-    tripped run's controlled stop is not part of the test)."""
+    """Summary metrics of a run (see docs/run_files.md), over the HIL phase (up to t_hil_end: a
+    tripped run's controlled stop is not part of the test). The keys, labels and units are those
+    of cdso_twin.metrics.METRICS."""
     t = s["t"]
     after = t >= sc.spec.test.transient_s
     if t_hil_end is not None:
@@ -655,9 +641,11 @@ def summarize(s: dict[str, np.ndarray], sc: Scenario, t_stop: float, x_stop: flo
     out = {
         "stopping_distance_m": float(x_stop),
         "stopping_time_s": float(t_stop),
-        "max_abs_e_omega_after_transient": float(np.max(np.abs(s["e_omega"][after]))) if after.any() else math.nan,
-        "max_abs_e_c_after_transient": float(np.max(np.abs(s["e_c"][after]))) if after.any() else math.nan,
     }
+    # max |signal| after the transient (paper Figs. 6, 8, 9), for the signals this run records
+    for key, name in AFTER_TRANSIENT_MAXIMA.items():
+        if name in s:
+            out[key] = float(np.max(np.abs(s[name][after]))) if after.any() else math.nan
     # mean adhesion used over the stop, weighted by distance (energy): sum T dx / sum N dx
     if len(t) > 1:
         dx = np.gradient(s["x_vehicle"])
@@ -668,9 +656,6 @@ def summarize(s: dict[str, np.ndarray], sc: Scenario, t_stop: float, x_stop: flo
     out["adhesion_utilisation"] = used / sc.adhesion.mu_rec if sc.adhesion.mu_rec > 0 else math.nan
     out["ideal_stopping_distance_mu_rec_m"] = v0 ** 2 / (2 * sc.adhesion.mu_rec * G_ACC) \
         if sc.adhesion.mu_rec > 0 else math.inf
-    for key in ("x_disp", "y_disp"):              # 3D plant only (paper Fig. 9)
-        if key in s and after.any():
-            out[f"max_abs_{key}_after_transient"] = float(np.max(np.abs(s[key][after])))
     hil = t <= t_hil_end + 1e-12 if t_hil_end is not None else np.ones(len(t), bool)
     if "N_c" in s and hil.any():
         out["min_wheel_load_N"] = float(np.min(s["N_c"][hil]))

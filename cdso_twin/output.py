@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .metrics import PRINTED, SUMMARY_FIELDS, summary_fields  # noqa: F401  (the table: cdso_twin.metrics)
 
 #: rows per HDF5 chunk along time (4096 rows of 8 float64 columns: 256 KiB)
 CHUNK_ROWS = 4096
@@ -462,55 +463,12 @@ def read_run(path: str | Path) -> dict:
             "provenance": {k: attrs[k] for k in PROVENANCE_KEYS if k in attrs}}
 
 
-#: summary key -> (label, unit) of the metrics a run file's /summary holds, in display order;
-#: ``validity_<criterion>`` and ``peak_<monitor>`` entries are added from their tables below
-SUMMARY_FIELDS: dict[str, tuple[str, str]] = {
-    "stopping_distance_m": ("stopping distance", "m"),
-    "stopping_time_s": ("stopping time", "s"),
-    "ideal_stopping_distance_mu_rec_m": ("ideal distance at mu_rec", "m"),
-    "mean_adhesion_used": ("mean adhesion used", "1"),
-    "adhesion_utilisation": ("adhesion utilisation (of mu_rec)", "1"),
-    "max_abs_e_omega_after_transient": ("max |e_omega| after transient", "rad/s"),
-    "max_abs_e_c_after_transient": ("max |e_c| after transient", "N m"),
-    "max_abs_x_disp_after_transient": ("max |x_disp| after transient", "m"),
-    "max_abs_y_disp_after_transient": ("max |y_disp| after transient", "m"),
-    "min_wheel_load_N": ("min wheel-roller normal force", "N"),
-    "max_wsp_active_fraction": ("largest fraction of time a WSP channel is active", "1"),
-    "n_warn_events": ("safety warn events", "1"),
-    "n_trip_events": ("safety trip events", "1"),
-    "n_events_dropped": ("safety events not stored (beyond 10000)", "1"),
-    "wall_time_s": ("wall time", "s"),
-    "real_time_factor": ("wall / simulated time", "1"),
-}
-
-
-def summary_fields() -> dict[str, tuple[str, str]]:
-    """Every summary key with its label and unit (the validity criteria and the monitors' peaks
-    included)."""
-    from .safety import MONITORS
-    from .validity import CRITERIA
-
-    out = dict(SUMMARY_FIELDS)
-    for k, (label, formula) in CRITERIA.items():
-        out[f"validity_{k}"] = (f"validity: {label} ({formula})", "1")
-    for m, (unit, _, _, desc) in MONITORS.items():
-        out[f"peak_{m}"] = (f"peak {desc}", unit)
-    return out
-
-
-#: the rows of the printed summary (the rest is in the run file and its report)
-_PRINTED = ("stopping_distance_m", "stopping_time_s", "ideal_stopping_distance_mu_rec_m", "mean_adhesion_used",
-            "adhesion_utilisation", "max_abs_e_omega_after_transient", "max_abs_e_c_after_transient",
-            "max_abs_x_disp_after_transient", "max_abs_y_disp_after_transient", "min_wheel_load_N",
-            "wall_time_s", "real_time_factor")
-
-
 def format_summary(summary: dict, status: str, error: str = "", *, validity: str = "",
                    reasons=(), events=None, not_monitored=()) -> str:
     """Human-readable summary block: status, HIL validity with its reasons, the safety
     supervisor's events, then the metrics."""
     rows = [("status", status, ""), ("HIL validity", validity or None, "")]
-    for key in _PRINTED:
+    for key in PRINTED:
         label, unit = SUMMARY_FIELDS[key]
         rows.append((label, summary.get(key), "" if unit == "1" else unit))
     lines = []
@@ -554,17 +512,14 @@ def write_figures(h5_path: str | Path, res) -> list[Path]:
                                 res.scenario.vehicle.r_w_m)
 
 
-def figures_from_signals(stem: Path, s: dict, transient_s: float, r_w: float) -> list[Path]:
-    """The run figures ``<stem>_<name>.png`` from recorded signals (a run or a run file)."""
+def run_figures(s: dict, transient_s: float, r_w: float) -> dict:
+    """The run figures as {name: Figure} (name: the PNG suffix): paper Fig. 5a (``adhesion``), 5b
+    (``e_c``), 6a (``e_omega``), speeds and WSP activity (``speeds``), and for the 3D plant Fig. 6b
+    (``displacements``) and the wheel-roller normal forces (``normal_forces``). Plain Figures: no
+    pyplot state, no backend switch."""
+
     t = s["t"]
-    out = []
-
-    def save(fig, suffix):
-        p = Path(f"{stem}_{suffix}.png")
-        fig.tight_layout()
-        fig.savefig(p, dpi=110)
-        out.append(p)
-
+    out = {}
     fig, ax = subplots(figsize=(8, 4.5))
     ax.plot(t, s["mu_mis"][:, 0], label=r"$\mu_{mis}$ (rig)", lw=1.0)
     ax.plot(t, s["mu_est"][:, 0], label=r"$\mu_{est}$ (estimator)", lw=0.6, alpha=0.7)
@@ -572,11 +527,9 @@ def figures_from_signals(stem: Path, s: dict, transient_s: float, r_w: float) ->
     ax.set(xlabel="t (s)", ylabel="adhesion coefficient (-)", title="Adhesion, wheelset I (paper Fig. 5a)")
     ax.grid(alpha=0.3)
     ax.legend()
-    save(fig, "adhesion")
-
-    for key, unit, title, suffix in (("e_c", "N m", "Torque estimation error $e_c$ (paper Fig. 5b)", "e_c"),
-                                     ("e_omega", "rad/s", r"Angular speed error $e_\omega$ (paper Fig. 6a)",
-                                      "e_omega")):
+    out["adhesion"] = fig
+    for key, unit, title in (("e_c", "N m", "Torque estimation error $e_c$ (paper Fig. 5b)"),
+                             ("e_omega", "rad/s", r"Angular speed error $e_\omega$ (paper Fig. 6a)")):
         fig, ax = subplots(figsize=(8, 4.5))
         for w in range(4):
             ax.plot(t, s[key][:, w], lw=0.7, label=f"wheelset {w + 1}")
@@ -584,8 +537,7 @@ def figures_from_signals(stem: Path, s: dict, transient_s: float, r_w: float) ->
         ax.set(xlabel="t (s)", ylabel=f"{key} ({unit})", title=title)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-        save(fig, suffix)
-
+        out[key] = fig
     fig, (a1, a2) = subplots(2, 1, figsize=(8, 6.5), sharex=True, gridspec_kw={"height_ratios": [3, 1.4]})
     a1.plot(t, s["v_vehicle"] * 3.6, "k", lw=1.4, label="vehicle")
     a1.plot(t, s["V_ref"] * 3.6, "k:", lw=1.0, label=r"$V_{ref}$ (WSP)")
@@ -599,9 +551,8 @@ def figures_from_signals(stem: Path, s: dict, transient_s: float, r_w: float) ->
     a2.set(xlabel="t (s)", ylabel="WSP command", yticks=[])
     a2.text(0.01, 0.85, "per wheelset (1 top): 0 apply, 1 hold, 2 release, 3 periodic",
             transform=a2.transAxes, fontsize=7)
-    save(fig, "speeds")
-
-    if "y_disp" in s:                       # 3D plant: paper Fig. 6b and the vehicle on the rig
+    out["speeds"] = fig
+    if "y_disp" in s:
         fig, (a1, a2) = subplots(2, 1, figsize=(8, 6.5), sharex=True)
         for w in range(4):
             a1.plot(t, s["y_disp"][:, w] * 1e3, lw=0.8, label=f"wheelset {w + 1}")
@@ -612,12 +563,24 @@ def figures_from_signals(stem: Path, s: dict, transient_s: float, r_w: float) ->
         a2.set(xlabel="t (s)", ylabel="x_disp (mm)")
         a2.grid(alpha=0.3)
         a2.legend(fontsize=8)
-        save(fig, "displacements")
+        out["displacements"] = fig
         fig, ax = subplots(figsize=(8, 4.5))
         for i in range(8):
             ax.plot(t, s["N_c"][:, i] * 1e-3, lw=0.7, label=f"roller {i // 2 + 1}{'LR'[i % 2]}")
         ax.set(xlabel="t (s)", ylabel="normal force (kN)", title="Wheel–roller normal forces")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, ncol=4)
-        save(fig, "normal_forces")
+        out["normal_forces"] = fig
+    for fig in out.values():
+        fig.tight_layout()
+    return out
+
+
+def figures_from_signals(stem: Path, s: dict, transient_s: float, r_w: float) -> list[Path]:
+    """The run figures saved as ``<stem>_<name>.png`` from recorded signals (a run or a run file)."""
+    out = []
+    for name, fig in run_figures(s, transient_s, r_w).items():
+        p = Path(f"{stem}_{name}.png")
+        fig.savefig(p, dpi=110)
+        out.append(p)
     return out

@@ -83,14 +83,15 @@ def _convert(value: Any, tp: Any, meta: dict, source: str, key: str) -> Any:
             if value is None:
                 return None
             return _convert(value, args[0], meta, source, key)
-        if dataclasses.is_dataclass(tp):
+        if isinstance(tp, type) and dataclasses.is_dataclass(tp):
             if not isinstance(value, dict):
                 raise ParameterError(source, key, f"must be a table (section), got {type(value).__name__}")
             return from_mapping(tp, value, source, prefix=key)
         if origin is tuple:
             item_tp = get_args(tp)[0]
             if not isinstance(value, (list, tuple)):
-                raise ParameterError(source, key, f"must be a list of {_type_name(item_tp)}, got {type(value).__name__}")
+                raise ParameterError(source, key,
+                                     f"must be a list of {_type_name(item_tp)}, got {type(value).__name__}")
             return tuple(_convert(v, item_tp, meta, source, f"{key}[{i}]") for i, v in enumerate(value))
     if tp is float:
         if type(value) is not float:
@@ -140,7 +141,7 @@ def _check_value(value: Any, tp: Any, meta: dict, source: str, key: str) -> Any:
             return None
         args = [a for a in get_args(tp) if a is not type(None)]
         return _check_value(value, args[0], meta, source, key)
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if not isinstance(value, tp):
             raise ParameterError(source, key, f"must be a {tp.__name__}, got {type(value).__name__} {value!r}")
         return value
@@ -193,6 +194,11 @@ def from_mapping(cls: type, data: dict, source: str = "", prefix: str = "") -> A
             full = f"{prefix}.{key}" if prefix else key
             close = difflib.get_close_matches(key, list(fields), n=1)
             hint = f" (did you mean '{close[0]}'?)" if close else ""
+            # a key of a nested section given at this level (e.g. rig.k_A for rig.patch.k_A)
+            inner = [n for n in fields if dataclasses.is_dataclass(hints[n])
+                     and key in {g.name for g in dataclasses.fields(hints[n])}]
+            if inner:
+                hint = f" (did you mean '{'.'.join(x for x in (prefix, inner[0], key) if x)}'?)"
             raise ParameterError(source, full, f"unknown key{hint}; valid keys: {', '.join(fields)}")
     kwargs = {}
     for name, f in fields.items():

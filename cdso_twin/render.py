@@ -39,7 +39,7 @@ def _rotation(view: str) -> np.ndarray:
 def render_plant(plant, path: str | Path, view: str = "iso", size=(960, 540), zoom: float | None = None,
                  title: str = "") -> Path:
     """Write a PNG of the 3D plant in its current state; returns the path."""
-    from matplotlib.figure import Figure     # no pyplot: the caller's backend is left alone
+    from matplotlib.figure import Figure  # no pyplot: the caller's backend is left alone
 
     SC = plant.SC
     vs = SC.visualizationSettings
@@ -63,7 +63,7 @@ def render_plant(plant, path: str | Path, view: str = "iso", size=(960, 540), zo
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.png")
     fig = Figure(figsize=(size[0] / 100, size[1] / 100), dpi=100)
-    ax = fig.add_axes([0, 0, 1, 1])
+    ax = fig.add_axes((0, 0, 1, 1))
     ax.imshow(img)
     ax.axis("off")
     if title:
@@ -83,8 +83,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--time", type=float, default=0.0,
                    help="run the HIL test up to this time (s) first; 0: the settled rig before the test")
     p.add_argument("--view", default="iso", choices=VIEWS, help="camera view, default iso")
-    p.add_argument("--size", default="960x540", help="image size WIDTHxHEIGHT in pixels (16..4096 each), default 960x540")
-    p.add_argument("--zoom", type=float, default=None, help="half height of the view (m, > 0), default 6 (2.6 for --view front)")
+    p.add_argument("--size", default="960x540",
+                   help="image size WIDTHxHEIGHT in pixels (16..4096 each), default 960x540")
+    p.add_argument("--zoom", type=float, default=None,
+                   help="half height of the view (m, > 0), default 6 (2.6 for --view front)")
     p.add_argument("--out", help="PNG file (default results/<scenario name>_rig_<view>.png)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario or parameter key, as for run")
@@ -96,6 +98,7 @@ def run(args) -> int:
     from .hil import HILLoop
     from .params import ParameterError
     from .paths import check_output_file, default_output
+    from .plant import PLANT_3D
     from .scenario import load_scenario
 
     try:
@@ -113,7 +116,7 @@ def run(args) -> int:
     out = Path(args.out) if args.out else default_output("results", f"{sc.name}_rig_{args.view}", ".png",
                                                          sc.path)
     check_output_file(out, (".png",))                # before the (possibly long) run
-    loop = HILLoop(sc, plant="3d")
+    loop = HILLoop(sc, plant=PLANT_3D)
     if args.time > 0:
         res = loop.run(progress=False)           # stops at --time (status "failed": not at standstill)
         if res.status == "interrupted":          # Ctrl-C: no picture

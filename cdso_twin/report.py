@@ -13,14 +13,12 @@ import csv
 import math
 from pathlib import Path
 
+from .metrics import REPORT_METRICS
 from .study import read_index
 
-METRICS = (
-    ("max_abs_e_c_after_transient", "max abs e_c", "N m", "e_c", "Torque estimation error (paper Fig. 8a)"),
-    ("max_abs_e_omega_after_transient", "max abs e_omega", "rad/s", "e_omega", "Angular speed error (paper Fig. 8b)"),
-    ("max_abs_x_disp_after_transient", "max abs x_disp", "m", "x_disp", "Longitudinal displacement (paper Fig. 9a)"),
-    ("max_abs_y_disp_after_transient", "max abs y_disp", "m", "y_disp", "Lateral displacement (paper Fig. 9b)"),
-)
+#: (summary key, column label, unit, chart file suffix, chart title) of the report's metrics: the
+#: entries of cdso_twin.metrics.METRICS with a study chart, in the order of the paper's figures
+METRICS = REPORT_METRICS
 
 
 def _val(rec: dict, key: str) -> float:
@@ -39,7 +37,7 @@ def _cell(text: str) -> str:
 
 def write_report(index_path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
     """Write the Markdown table, the CSV and the bar charts; returns the files written."""
-    from .output import subplots             # no pyplot: the caller's backend is left alone
+    from .output import subplots  # no pyplot: the caller's backend is left alone
 
     idx = read_index(index_path)
     out = Path(out_dir) if out_dir else Path(index_path).parent
@@ -52,7 +50,7 @@ def write_report(index_path: str | Path, out_dir: str | Path | None = None) -> l
     for c in cases:
         row = {"case": c["id"], "status": c["status"], "validity": c.get("validity", ""),
                "parameters": "; ".join(f"{k}={v}" for k, v in c["parameters"].items()) or "(nominal)"}
-        for key, label, unit, _, _ in METRICS:
+        for key, _label, _unit, _, _ in METRICS:
             v = _val(c, key)
             ref = _val(nominal, key) if nominal else math.nan
             row[key] = v
@@ -109,8 +107,9 @@ def write_report(index_path: str | Path, out_dir: str | Path | None = None) -> l
             if math.isnan(v):
                 ax.text(x, 0, "n/a", ha="center", va="bottom", fontsize=7, rotation=90)
         ax.set_xticks(list(xs), [r["case"] for r in rows], rotation=60, ha="right", fontsize=8)
-        ax.set(ylabel=f"{label} ({unit})", title=title + (" — hatched: perturbation not modelled by the "
-                                                           f"{idx['plant']} plant" if any(c["ignored_parameters"] for c in cases) else ""))
+        hatched = any(c["ignored_parameters"] for c in cases)
+        ax.set(ylabel=f"{label} ({unit})",
+               title=title + (f" — hatched: perturbation not modelled by the {idx['plant']} plant" if hatched else ""))
         ax.title.set_fontsize(9)
         ax.grid(axis="y", alpha=0.3)
         fig.tight_layout()

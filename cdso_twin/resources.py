@@ -226,7 +226,7 @@ def _first_comment(text: str) -> str:
 
 
 def _strip_class_ref(line: str) -> str:
-    """'CDSO rig — cdso_twin.rig_reduced.RigParams' -> 'CDSO rig' (the kind column names the class)."""
+    """'CDSO rig — cdso_twin.rig.RigParams' -> 'CDSO rig' (the kind column names the class)."""
     return re.sub(r"\s*[—–-]+\s*cdso_twin(\.\w+)+\.?\s*$", "", line).strip()
 
 
@@ -287,7 +287,8 @@ def list_profiles() -> list[ProfileInfo]:
         if not res.is_file():
             continue
         suffix = Path(res.name).suffix.lower()
-        text = res.read_text(encoding="utf-8", errors="replace")
+        with res.open("r", encoding="utf-8", errors="replace") as f:  # Traversable.read_text: no errors= before 3.15
+            text = f.read()
         first = _first_comment(text)
         kind = _PROFILE_SUFFIX_KIND.get(suffix, "")
         if not kind:

@@ -1,4 +1,5 @@
-"""The 3D plant: an Exudyn model of the CDSO roller rig with the E464 standing on it (paper 3.1).
+"""The 3D plant: an Exudyn model of the CDSO roller rig with a Bo'Bo' locomotive standing on it
+(the E464 by default; paper 3.1).
 
 Exudyn model (global frame: x along the direction of travel, y left, z up, z = 0 at the roller
 crowns under the nominal wheel contact)::
@@ -27,6 +28,13 @@ crowns under the nominal wheel contact)::
                                            residual instead of eight. The contact detection is
                                            warm-started between calls (contact_points_cached).
 
+Every dimension of the locomotive comes from its parameter sets (:class:`~cdso_twin.vehicle.VehicleParams`
+and :class:`~cdso_twin.vehicle3d.Vehicle3DParams`, docs/vehicle_3d.md): a second locomotive is a new
+pair of TOML files. The axle arrangement is fixed to a Bo'Bo' (:data:`N_BOGIES`,
+:data:`N_WHEELSETS_PER_BOGIE`): the virtual vehicle, the HIL blocks and the rig element's coordinate
+layout are built for 4 wheelsets on 8 rollers, and the 3D set is refused if it asks for another.
+:class:`Rig3DPlant` builds the model in named steps (its class docstring lists them).
+
 The contact is evaluated in the frame of each roller's support (the roller only translates by
 microns and is a body of revolution): the wheelset pose and velocity are taken relative to the
 roller centre, and the contact force acts on the roller's x and z coordinates with opposite sign.
@@ -52,41 +60,77 @@ import math
 import numpy as np
 from numba import njit
 
+from .constants import G_ACC, N_ROLLERS, N_WHEELSETS
 from .contact.frames import rotation_matrix as _rotation
 from .contact.polach import PolachSet
 from .contact.profiles import Profile, rail_60e1, wheel_s1002
-from .contact.wheel_roller import (DIAG_SIZE, NCACHE, NCONT, ND, D, WheelRollerPair, tread_free_play,
-                                   wheel_roller_kernel, wheel_roller_kernel_cached)
-from .rig_reduced import RigParams, _drive, load_profile_ref
+from .contact.wheel_roller import (
+    D,
+    DIAG_SIZE,
+    NCACHE,
+    NCONT,
+    ND,
+    WheelRollerPair,
+    tread_free_play,
+    wheel_roller_kernel,
+    wheel_roller_kernel_cached,
+)
+from .rig import RigParams, drive_step as _drive, friction_brake, load_profile_ref
 from .safety import supervise_3d
 from .solver import SolverSettings, run_sampled
-from .vehicle import G_ACC, VehicleParams
-from .vehicle3d import Vehicle3DParams
+from .vehicle import VehicleParams, wheelset_x_positions
+from .vehicle3d import N_BOGIES, N_WHEELSETS_PER_BOGIE, Vehicle3DParams, check_geometry
 
-# coordinate layout of the rig element
-NW, NB, NC = 0, 24, 36          # wheelsets 0..23, bogies 24..35, carbody 36..41
-NTH, NX, NZ = 42, 50, 58        # roller spin, support x, support z
-NCOORD = 66
+# ---- layout: a Bo'Bo' on the rig's 8 rollers (see the module docstring) -----------------------------
+# N_WHEELSETS (4) and N_ROLLERS (8: one under each wheel, roller i under wheel i % 2 (0 left) of
+# wheelset i // 2) are the whole twin's (cdso_twin.constants); N_BOGIES and N_WHEELSETS_PER_BOGIE
+# come from cdso_twin.vehicle3d, which refuses a parameter set that asks for another layout
+assert N_WHEELSETS == N_BOGIES * N_WHEELSETS_PER_BOGIE and N_ROLLERS == 2 * N_WHEELSETS
+#: flexicoil springs per bogie: at (+-half_secondary_spacing_m, +-half_flexicoil_spacing_y_m)
+N_FLEXICOILS = 4
+
+# coordinate layout of the rig element: 6 per wheelset, bogie and the carbody, then 1 per roller for
+# its spin, its support x and its support z
+NW = 0                                   # wheelsets 0..23
+NB = NW + 6 * N_WHEELSETS                # bogies 24..35
+NC = NB + 6 * N_BOGIES                   # carbody 36..41
+NTH = NC + 6                             # roller spin 42..49
+NX = NTH + N_ROLLERS                     # roller support x 50..57
+NZ = NX + N_ROLLERS                      # roller support z 58..65
+NCOORD = NZ + N_ROLLERS                  # 66
 #: per-roller results of the rig element: contact force, load cell, contact geometry
 R_TC, R_NC, R_TLC, R_NLC, R_FY, R_YC, R_NCT, R_TR, R_FLANGE = range(9)
 NRES = 9
 
+# ---- graphics (the pictures of cdso_twin.render only: no effect on the dynamics) --------------------
+# The wheels' lateral position is not a vehicle parameter: the contact library places the tape
+# circles at y = +-0.75 m (standard gauge, cdso_twin.contact.wheel_roller.Y_TAPE); the discs are
+# drawn about them, the rollers below them.
+GFX_AXLE_RADIUS_M, GFX_AXLE_HALF_LENGTH_M = 0.08, 0.8
+GFX_WHEEL_INNER_Y_M, GFX_WHEEL_WIDTH_M = 0.70, 0.07       # disc from |y| = 0.70 to 0.77 m
+GFX_BOGIE_OVERHANG_M = 1.2                                  # frame length beyond the wheelbase (both ends)
+GFX_BOGIE_WIDTH_M, GFX_BOGIE_HEIGHT_M = 2.2, 0.35
+GFX_CARBODY_WIDTH_M, GFX_CARBODY_HEIGHT_M = 3.0, 2.4
+GFX_CARBODY_Z_M = 0.4                                       # box centre above the centre of gravity
+GFX_CARBODY_RGBA = (0.75, 0.1, 0.1, 0.6)                    # translucent red
+GFX_ROLLER_INNER_Y_M, GFX_ROLLER_WIDTH_M = 0.55, 0.4        # roller from |y| = 0.55 to 0.95 m
+
 #: the 3D plant's signals beyond the HIL core's (name -> unit, columns, description)
 SIGNALS_3D: dict[str, tuple[str, int, str]] = {
     "x_disp": ("m", 0, "longitudinal displacement of the carbody on the rig (from the roller crowns)"),
-    "y_disp": ("m", 4, "lateral displacement of each wheelset on the rig (from the rollers' centre line)"),
+    "y_disp": ("m", N_WHEELSETS, "lateral displacement of each wheelset on the rig (from the rollers' centre line)"),
     "y_carbody": ("m", 0, "lateral displacement of the carbody"),
     "z_carbody": ("m", 0, "vertical displacement of the carbody from its static position"),
-    "yaw_w": ("rad", 4, "wheelset yaw angle (of the axle about z)"),
-    "N_c": ("N", 8, "wheel-roller normal (vertical) force per roller"),
-    "F_lat": ("N", 8, "wheel-roller lateral force on the wheel per roller"),
-    "N_mis": ("N", 8, "load-cell vertical force per roller (true, before noise)"),
-    "T_lc": ("N", 8, "load-cell longitudinal force per roller (true, before noise)"),
-    "y_contact": ("m", 8, "contact position on the roller profile: lateral coordinate y_p of the head "
-                          "(0 at the head centre before canting, + to the left)"),
-    "flange": ("1", 8, "1 where a flange contact (contact angle above 45 deg) is active"),
+    "yaw_w": ("rad", N_WHEELSETS, "wheelset yaw angle (of the axle about z)"),
+    "N_c": ("N", N_ROLLERS, "wheel-roller normal (vertical) force per roller"),
+    "F_lat": ("N", N_ROLLERS, "wheel-roller lateral force on the wheel per roller"),
+    "N_mis": ("N", N_ROLLERS, "load-cell vertical force per roller (true, before noise)"),
+    "T_lc": ("N", N_ROLLERS, "load-cell longitudinal force per roller (true, before noise)"),
+    "y_contact": ("m", N_ROLLERS, "contact position on the roller profile: lateral coordinate y_p of the head "
+                                  "(0 at the head centre before canting, + to the left)"),
+    "flange": ("1", N_ROLLERS, "1 where a flange contact (contact angle above 45 deg) is active"),
     "F_link": ("N", 4, "axial-link forces: front x, front y, rear x, rear y"),
-    "omega_motor": ("rad/s", 8, "motor (= roller) speed"),
+    "omega_motor": ("rad/s", N_ROLLERS, "motor (= roller) speed"),
 }
 
 
@@ -100,9 +144,9 @@ def make_pairs(rig: RigParams, vehicle: VehicleParams, x_rollers) -> list[WheelR
     c3 = rig.contact3d
     wheel = load_profile_ref(c3.wheel_profile, "wheel") or wheel_s1002()
     roller = load_profile_ref(c3.roller_profile, "rail")
-    friction = PolachSet(k_A=rig.k_A, k_S=rig.k_S, mu_0=rig.mu_rig, A=1.0, B=0.0)
+    friction = PolachSet(k_A=rig.patch.k_A, k_S=rig.patch.k_S, mu_0=rig.mu_rig, A=1.0, B=0.0)
     pairs = []
-    for i in range(8):
+    for i in range(N_ROLLERS):
         side = "left" if i % 2 == 0 else "right"
         if roller is None:
             rp = rail_60e1(_alpha(rig), side)
@@ -114,7 +158,7 @@ def make_pairs(rig: RigParams, vehicle: VehicleParams, x_rollers) -> list[WheelR
         pairs.append(WheelRollerPair(side=side, r_wheel=vehicle.r_w_m, r_roller=rig.r_r_m,
                                      alpha=_alpha(rig), wheel_profile=wheel, roller_profile=rp,
                                      origin=(float(x_rollers[i // 2]), 0.0, vehicle.r_w_m),
-                                     G=rig.G_Pa, damping=rig.contact3d.damping_Ns_m,
+                                     G=rig.patch.G_Pa, damping=rig.contact3d.damping_Ns_m,
                                      friction=friction, v_min=rig.contact3d.v_min_m_s))
     return pairs
 
@@ -132,7 +176,7 @@ def rig3d_forces(q, qt, ref, P8, WTL, RTL, WTR, RTR, KT, sup, T_motor, C_s, veh,
     for k in range(NCOORD):
         gf[k] = 0.0
     kx, cx, kz, cz = sup[0], sup[1], sup[2], sup[3]
-    for i in range(8):
+    for i in range(N_ROLLERS):
         w = i // 2
         o = NW + 6 * w
         xr = q[NX + i]
@@ -185,20 +229,17 @@ def rig3d_forces(q, qt, ref, P8, WTL, RTL, WTR, RTR, KT, sup, T_motor, C_s, veh,
         res[i, R_FLANGE] = fl
     # friction brakes: C_s (negative: braking a forward-turning wheelset), reaction on the bogie
     eps = veh[5]
-    for w in range(4):
+    for w in range(N_WHEELSETS):
         o = NW + 6 * w
-        ob = NB + 6 * (w // 2)
-        c = C_s[w]
-        if c < 0.0:
-            x = (qt[o + 4] - qt[ob + 4]) / eps
-            c *= 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
+        ob = NB + 6 * (w // N_WHEELSETS_PER_BOGIE)
+        c = friction_brake(C_s[w], qt[o + 4] - qt[ob + 4], eps)      # relative to the bogie
         C_applied[w] = c
         gf[o + 4] += c
         gf[ob + 4] -= c
     # lateral bump-stops (carbody-bogie, with clearance) and anti-roll bars (carbody-bogie roll);
     # small-angle forms: these bodies do not spin and their rotations stay at mrad
     clear, kb, kar = veh[2], veh[3], veh[4]
-    for j in range(2):
+    for j in range(N_BOGIES):
         ob = NB + 6 * j
         xj = veh[j]
         dy = q[ob + 1] - (q[NC + 1] + q[NC + 5] * xj)
@@ -220,8 +261,8 @@ def rig3d_forces(q, qt, ref, P8, WTL, RTL, WTR, RTR, KT, sup, T_motor, C_s, veh,
 def _axle_yaw(q, ref):
     """Yaw angles (rad) of the 4 wheelset axles: the axle direction R e_y turned about z (the
     rotation vector's z component mixes yaw and roll with the spin angle)."""
-    out = np.zeros(4)
-    for w in range(4):
+    out = np.zeros(N_WHEELSETS)
+    for w in range(N_WHEELSETS):
         o = 6 * w
         R = _rotation(q[o + 3] + ref[o + 3], q[o + 4] + ref[o + 4], q[o + 5] + ref[o + 5])
         out[w] = math.atan2(-R[1], R[4])
@@ -273,14 +314,39 @@ def _supervise(q, qt, ref, geom, y0, F_link, y_ws, omega_w, omega_r, T_motor, T_
                dt, r_w, r_r, res, diag, idx):
     """The supervisor's tick on the 3D plant in one call: link forces, lateral positions, monitors."""
     link_forces_kernel(q, qt, ref, geom, F_link)
-    for w in range(4):
+    for w in range(N_WHEELSETS):
         y_ws[w] = q[NW + 1 + 6 * w] + y0
     return supervise_3d(omega_w, omega_r, T_motor, T_lc, N_lc, consts, work, lim, dt, r_w, r_r, res, diag, y_ws,
                         F_link, idx)
 
 
 class Rig3DPlant:
-    """The E464 on the CDSO rig in 3D, behind the plant interface of the HIL core."""
+    """A Bo'Bo' locomotive (the E464 by default) on the CDSO rig in 3D, behind the plant interface
+    of the HIL core.
+
+    ``__init__`` builds the model in named steps, each a method with the equations it uses, called
+    in this order (the order of the Exudyn items, hence of the solver's coordinates and of its force
+    summation: keep it, or the results change in the last bits):
+
+    1. :meth:`_masses_and_static_loads` — body masses (axleboxes lumped) and static loads;
+    2. :meth:`_geometry` — body positions, wheel–roller pairs, reference heights, initial speeds;
+    3. :meth:`_bodies` — wheelsets, bogie frames, carbody (Exudyn rigid bodies);
+    4. :meth:`_primary_suspension` — axlebox springs and dampers;
+    5. :meth:`_secondary_suspension` — flexicoil springs with their dampers, traction rods,
+       anti-yaw dampers (:meth:`_flexicoils`, :meth:`_traction_rod`, :meth:`_antiyaw_dampers`);
+    6. :meth:`_axial_links` — the links holding the carbody ends to the rig;
+    7. :meth:`_rollers` — the rollers' spin and support coordinates;
+    8. :meth:`_rig_element` — the user-function element (contacts, supports, motors, brakes,
+       bump-stops, anti-roll bars), assembly;
+    9. :meth:`_outputs` — the plant's output arrays, then :meth:`measure`.
+
+    Parameters: ``rig``, ``vehicle`` (2D set), ``v3`` (3D set), ``dt`` HIL period (s), ``v0`` speed
+    (m/s), ``solver``; ``x_disp``, ``y_disp`` (m) place the vehicle off the roller crowns with the
+    links anchored there, ``z_disp`` (m) raises the links' anchors; ``preload`` is the fraction of the
+    static load the suspensions carry in the reference configuration (1: it is the static
+    equilibrium; < 1 lets gravity deflect them, for the tests); ``gravity`` (m/s^2);
+    ``warm_start`` the warm-started contact detection.
+    """
 
     kind = "3d"
     signals = SIGNALS_3D
@@ -290,140 +356,272 @@ class Rig3DPlant:
                  z_disp: float = 0.0, preload: float = 1.0, gravity: float = G_ACC,
                  warm_start: bool = True):
         import exudyn as exu
-        from exudyn.utilities import (Node1D, ObjectGenericODE2, ObjectMass1D, ObjectRotationalMass1D,
-                                      RigidBodyInertia, VObjectGenericODE2, VObjectMass1D,
-                                      VObjectRotationalMass1D)
 
         self._exu = exu
         self.rig, self.vehicle, self.v3, self.dt, self.solver = rig, vehicle, v3, dt, solver
         self.v0 = v0
-        p, r = vehicle, rig
-        g = gravity
-        # ---- masses and static loads -------------------------------------------------------
+        check_geometry(vehicle, v3)
+        self._masses_and_static_loads(gravity)
+        self._geometry(x_disp, y_disp, z_disp, preload)
+        self.SC = exu.SystemContainer()
+        self.mbs = self.SC.AddSystem()
+        self._ground = self.mbs.CreateGround(referencePosition=[0, 0, 0])
+        self._bodies(gravity)
+        self._primary_suspension()
+        self._secondary_suspension()
+        self._axial_links()
+        self._rollers()
+        self._rig_element(warm_start)
+        self._outputs()
+        self.measure(exact=True)
+
+    # ---- set-up steps ---------------------------------------------------------------------------
+    def _masses_and_static_loads(self, g: float) -> None:
+        """Body masses and the static loads the suspensions carry.
+
+        The two axleboxes of a wheelset (``m_axlebox_kg`` each) are lumped into it and taken off
+        the bogie of the 2D set, so the total mass is the 2D set's::
+
+            m_ws    = m_w + 2 m_ab
+            m_bogie = m_bogie(2D) - 2 n_wb m_ab                        (n_wb wheelsets per bogie)
+            M       = m_c + n_b (m_bogie + n_wb m_ws) = vehicle.mass_kg  (n_b bogies)
+
+        Static loads, rigid-body statics: the carbody's centre of gravity lies midway between the
+        pivots (the 2D set has no offset), so the moment balance about either pivot gives each
+        bogie m_c g / n_b, shared by its N_FLEXICOILS springs; each bogie stands on 2 n_wb
+        axleboxes, each axlebox on its wheel::
+
+            F_sec = m_c g / (n_b N_FLEXICOILS)                 per flexicoil spring
+            F_pri = (m_c g / n_b + m_bogie g) / (2 n_wb)       per axlebox
+            W     = F_pri + m_ws g / 2                          per wheel (the static wheel load)
+
+        Sets ``m_ws``, ``m_bogie``, ``m_carbody``, ``mass_total``, ``F_sec``, ``F_pri``, ``W_wheel``.
+        """
+        p, v3 = self.vehicle, self.v3
         m_ab = v3.m_axlebox_kg
         self.m_ws = p.m_w_kg + 2.0 * m_ab
-        self.m_bogie = p.m_bogie_kg - 4.0 * m_ab
+        self.m_bogie = p.m_bogie_kg - (2 * N_WHEELSETS_PER_BOGIE) * m_ab
         if self.m_bogie <= 0.0:
             raise ValueError("vehicle_3d.m_axlebox_kg: four axleboxes outweigh the bogie of the 2D set")
-        m_c = p.m_carbody_kg
-        self.mass_total = m_c + 2 * (self.m_bogie + 2 * self.m_ws)
-        F_sec = m_c * g / 8.0                                   # per flexicoil spring
-        F_pri = (m_c * g / 2.0 + self.m_bogie * g) / 4.0        # per axlebox
-        self.W_wheel = F_pri + self.m_ws * g / 2.0               # static wheel load
-        # ---- geometry ------------------------------------------------------------------------
-        a, b = p.half_pivot_distance_m, p.half_wheelbase_m
+        m_c = self.m_carbody = p.m_carbody_kg
+        self.mass_total = m_c + N_BOGIES * (self.m_bogie + N_WHEELSETS_PER_BOGIE * self.m_ws)
+        self.F_sec = m_c * g / (N_BOGIES * N_FLEXICOILS)
+        self.F_pri = (m_c * g / N_BOGIES + self.m_bogie * g) / (2 * N_WHEELSETS_PER_BOGIE)
+        self.W_wheel = self.F_pri + self.m_ws * g / 2.0
+
+    def _geometry(self, x_disp: float, y_disp: float, z_disp: float, preload: float) -> None:
+        """Positions of the bodies in the reference configuration, the wheel–roller pairs and the
+        initial speeds.
+
+        Along x (carbody centre at 0, front positive; 2D set): bogie pivots at x_b = +-a
+        (``half_pivot_distance_m``), wheelsets at x_b +- b (``half_wheelbase_m``), wheelset 1 at
+        the front (:func:`cdso_twin.vehicle.wheelset_x_positions`, the virtual vehicle's); the rig
+        sets a roller pair under each wheelset, so the rollers stand at the wheelsets' x. The
+        vehicle stands ``x_disp`` ahead of and ``y_disp`` left of the roller crowns.
+
+        Heights (z = 0 at the roller crowns): the Hertz approach delta0 of the static wheel load W
+        (:meth:`_static_contact`), the support deflection dz_sup = W / k_z and, standing x_disp
+        off the crowns, the drop of the wheel centre on the circle of radius R = r_w + r_r about
+        the roller axis, dz_x = R - sqrt(R^2 - x_disp^2)::
+
+            z_ws = r_w - delta0 - dz_sup - dz_x
+            z_b  = h_bogie - dz_sup - dz_x,     z_c = h_carbody - dz_sup - dz_x
+
+        Speeds: omega_w0 = v0 / r_c0, omega_r0 = -v0 / rho_c0 with the rolling radii at the static
+        contact. Laterally the wheelsets and bogies cannot stand beyond the wheels' free play on
+        the treads: placed at y_disp, a flange would start inside its roller (8 mm: 1.6 mm deep,
+        4 MN) and throw the wheelset across the rig (docs/contact.md "Flange contact"). They start
+        at the edge of the free play instead (y_ws0), the carbody at y_disp; settle() lets the
+        suspension find the rest.
+        """
+        p, r = self.vehicle, self.rig
+        a = p.half_pivot_distance_m
         self.x_bogie = np.array([a, -a])
-        self.x_ws = np.array([a + b, a - b, -a + b, -a - b])      # wheelset 1 at the front
-        self.pairs = make_pairs(rig, vehicle, self.x_ws)
+        self.x_ws = wheelset_x_positions(p)                      # wheelset 1 at the front
+        self.pairs = make_pairs(r, p, self.x_ws)
         self.delta0, c0 = self._static_contact(self.W_wheel)
         self.r_c0, self.rho_c0 = c0["rolling_radius"], c0["roller_radius"]
-        # suspensions preloaded by this fraction of their static load (1: the reference
-        # configuration is the static equilibrium; < 1 lets gravity deflect them, for the tests)
-        pre = float(preload)
-        # the whole vehicle stands lower by the static deflection of the roller supports
+        self.preload = float(preload)
         dz_sup = self.W_wheel / r.support.k_z_N_m
-        # standing x_disp off the crowns, the wheel centre lies lower on the circle of radius
-        # r_w + r_r about the roller axis (the lateral offset y_disp is left to settle())
         R_sum = p.r_w_m + r.r_r_m
         dz_x = R_sum - math.sqrt(R_sum * R_sum - x_disp * x_disp)
-        z_ws = p.r_w_m - self.delta0 - dz_sup - dz_x
-        z_b, z_c = p.h_bogie_m - dz_sup - dz_x, p.h_carbody_m - dz_sup - dz_x
-        self.omega_w0 = v0 / self.r_c0
-        self.omega_r0 = -v0 / self.rho_c0
+        self.z_ws0 = p.r_w_m - self.delta0 - dz_sup - dz_x
+        self.z_bogie0, self.z_carbody0 = p.h_bogie_m - dz_sup - dz_x, p.h_carbody_m - dz_sup - dz_x
+        self.omega_w0 = self.v0 / self.r_c0
+        self.omega_r0 = -self.v0 / self.rho_c0
         self.x_disp0, self.y_disp0, self.z_disp0 = x_disp, y_disp, z_disp
-        # the wheelsets and bogies cannot stand beyond the wheels' free play on the treads: placed
-        # at y_disp, a flange would start inside its roller (8 mm: 1.6 mm deep, 4 MN) and throw the
-        # wheelset across the rig (docs/contact.md "Flange contact"). They start at the edge of the
-        # free play instead, the carbody at y_disp; settle() lets the suspension find the rest.
         fp_left, fp_right = tread_free_play(self.pairs[0], self.pairs[1])
         self.y_ws0 = min(max(y_disp, -fp_right), fp_left)
+
+    def _body(self, mass, I, pos, omega_y=0.0, graphics=(), dy=0.0):
+        """One rigid body (RotationRotationVector node, principal inertias I, gravity) at pos,
+        spinning at omega_y about y, displaced by dy laterally from its reference position."""
+        from exudyn.utilities import RigidBodyInertia
+        return self.mbs.CreateRigidBody(inertia=RigidBodyInertia(mass=mass, inertiaTensor=np.diag(I)),
+                                        referencePosition=list(pos), initialAngularVelocity=[0.0, omega_y, 0.0],
+                                        initialDisplacement=[0.0, dy, 0.0],
+                                        nodeType=self._exu.NodeType.RotationRotationVector,
+                                        gravity=self._gvec, graphicsDataList=list(graphics))
+
+    def _bodies(self, g: float) -> None:
+        """The wheelsets, the bogie frames and the carbody (in this order), with gravity.
+
+        Principal inertias (roll x, pitch y, yaw z)::
+
+            wheelset  (I_ws_xz + I_ab, J_w, I_ws_xz + I_ab),  I_ab = 2 m_ab y_ab^2
+                      (the two axleboxes as point masses at +-half_axlebox_spacing_m; not in J_w:
+                      the axle spins in their bearings)
+            bogie     (I_bogie_xx, I_bogie (2D pitch), I_bogie_zz)
+            carbody   (I_carbody_xx, I_carbody (2D pitch), I_carbody_zz)
+
+        Positions from :meth:`_geometry`, moved by (x_disp, y_disp); the wheelsets and bogies start
+        displaced by y_ws0 - y_disp (the free-play limit), the wheelsets spinning at omega_w0.
+        """
+        p, v3 = self.vehicle, self.v3
+        gr = self._exu.graphics
+        self._gvec = [0.0, 0.0, -g]
+        x_disp, y_disp = self.x_disp0, self.y_disp0
         dy_ws = self.y_ws0 - y_disp
-
-        SC = self.SC = exu.SystemContainer()
-        mbs = self.mbs = SC.AddSystem()
-        gvec = [0.0, 0.0, -g]
-        gr = exu.graphics
-        ground = mbs.CreateGround(referencePosition=[0, 0, 0])
-        RV = exu.NodeType.RotationRotationVector
-
-        def body(mass, I, pos, omega_y=0.0, graphics=(), dy=0.0):
-            return mbs.CreateRigidBody(inertia=RigidBodyInertia(mass=mass, inertiaTensor=np.diag(I)),
-                                       referencePosition=list(pos), initialAngularVelocity=[0.0, omega_y, 0.0],
-                                       initialDisplacement=[0.0, dy, 0.0],
-                                       nodeType=RV, gravity=gvec, graphicsDataList=list(graphics))
-
+        m_ab = v3.m_axlebox_kg
         Iab = 2 * m_ab * v3.half_axlebox_spacing_m ** 2
-        ws_gfx = [gr.Cylinder([0, -0.8, 0], [0, 1.6, 0], 0.08, gr.color.grey),
-                  gr.Cylinder([0, 0.70, 0], [0, 0.07, 0], p.r_w_m, gr.color.steelblue, nTiles=32),
-                  gr.Cylinder([0, -0.77, 0], [0, 0.07, 0], p.r_w_m, gr.color.steelblue, nTiles=32)]
-        self.b_ws = [body(self.m_ws, [v3.I_ws_xz_kgm2 + Iab, p.J_w_kgm2, v3.I_ws_xz_kgm2 + Iab],
-                          [x + x_disp, y_disp, z_ws], self.omega_w0, ws_gfx, dy_ws) for x in self.x_ws]
-        bg_gfx = [gr.Brick([0, 0, 0], [2 * b + 1.2, 2.2, 0.35], gr.color.darkgrey)]
-        self.b_bg = [body(self.m_bogie, [v3.I_bogie_xx_kgm2, p.I_bogie_kgm2, v3.I_bogie_zz_kgm2],
-                          [x + x_disp, y_disp, z_b], 0.0, bg_gfx, dy_ws) for x in self.x_bogie]
-        cb_gfx = [gr.Brick([0, 0, 0.4], [15.75, 3.0, 2.4], [0.75, 0.1, 0.1, 0.6])]
-        self.b_cb = body(m_c, [v3.I_carbody_xx_kgm2, p.I_carbody_kgm2, v3.I_carbody_zz_kgm2],
-                         [x_disp, y_disp, z_c], 0.0, cb_gfx)
-        node = lambda b_: mbs.GetObject(b_)["nodeNumber"]
+        ya, wa = GFX_WHEEL_INNER_Y_M, GFX_WHEEL_WIDTH_M
+        ws_gfx = [gr.Cylinder([0, -GFX_AXLE_HALF_LENGTH_M, 0], [0, 2 * GFX_AXLE_HALF_LENGTH_M, 0],
+                              GFX_AXLE_RADIUS_M, gr.color.grey),
+                  gr.Cylinder([0, ya, 0], [0, wa, 0], p.r_w_m, gr.color.steelblue, nTiles=32),
+                  gr.Cylinder([0, -(ya + wa), 0], [0, wa, 0], p.r_w_m, gr.color.steelblue, nTiles=32)]
+        self.b_ws = [self._body(self.m_ws, [v3.I_ws_xz_kgm2 + Iab, p.J_w_kgm2, v3.I_ws_xz_kgm2 + Iab],
+                                [x + x_disp, y_disp, self.z_ws0], self.omega_w0, ws_gfx, dy_ws) for x in self.x_ws]
+        bg_gfx = [gr.Brick([0, 0, 0], [2 * p.half_wheelbase_m + GFX_BOGIE_OVERHANG_M, GFX_BOGIE_WIDTH_M,
+                                       GFX_BOGIE_HEIGHT_M], gr.color.darkgrey)]
+        self.b_bg = [self._body(self.m_bogie, [v3.I_bogie_xx_kgm2, p.I_bogie_kgm2, v3.I_bogie_zz_kgm2],
+                                [x + x_disp, y_disp, self.z_bogie0], 0.0, bg_gfx, dy_ws) for x in self.x_bogie]
+        cb_gfx = [gr.Brick([0, 0, GFX_CARBODY_Z_M], [v3.carbody_length_m, GFX_CARBODY_WIDTH_M, GFX_CARBODY_HEIGHT_M],
+                           list(GFX_CARBODY_RGBA))]
+        self.b_cb = self._body(self.m_carbody, [v3.I_carbody_xx_kgm2, p.I_carbody_kgm2, v3.I_carbody_zz_kgm2],
+                               [x_disp, y_disp, self.z_carbody0], 0.0, cb_gfx)
+        node = lambda b_: self.mbs.GetObject(b_)["nodeNumber"]
         self.n_ws = [node(b_) for b_ in self.b_ws]
         self.n_bg = [node(b_) for b_ in self.b_bg]
         self.n_cb = node(self.b_cb)
 
-        # ---- suspensions ---------------------------------------------------------------------
+    def _primary_suspension(self) -> None:
+        """The primary suspension: one CartesianSpringDamper per axlebox (2 per wheelset, at
+        y = +-half_axlebox_spacing_m on the axle axis), between the wheelset and its bogie.
+
+        Stiffness (k_px, k_py, k_pz) and damping (c_px, c_py, c_pz) per axlebox, along the global
+        axes (small rotations of the bogie). Preload: the vertical spring carries ``preload`` F_pri
+        in the reference configuration (offset preload F_pri / k_pz), so with preload = 1 the
+        reference is the static equilibrium and with preload < 1 gravity deflects the spring by
+        (1 - preload) F_pri / k_pz.
+        """
+        p, v3, mbs = self.vehicle, self.v3, self.mbs
         yp = v3.half_axlebox_spacing_m
-        for w in range(4):
-            j = w // 2
+        dz = self.z_ws0 - self.z_bogie0
+        for w in range(N_WHEELSETS):
+            j = w // N_WHEELSETS_PER_BOGIE
             for s in (1.0, -1.0):
                 mbs.CreateCartesianSpringDamper(
                     itemNumbers=[self.b_ws[w], self.b_bg[j]], localPosition0=[0.0, s * yp, 0.0],
-                    localPosition1=[self.x_ws[w] - self.x_bogie[j], s * yp, z_ws - z_b],
+                    localPosition1=[self.x_ws[w] - self.x_bogie[j], s * yp, dz],
                     stiffness=[p.k_px_N_m, v3.k_py_N_m, p.k_pz_N_m],
                     damping=[p.c_px_Ns_m, v3.c_py_Ns_m, p.c_pz_Ns_m],
-                    offset=[0.0, 0.0, pre * F_pri / p.k_pz_N_m], show=False)
+                    offset=[0.0, 0.0, self.preload * self.F_pri / p.k_pz_N_m], show=False)
+
+    def _secondary_suspension(self) -> None:
+        """The secondary suspension of each bogie in turn: its flexicoil springs, its traction
+        rod, its anti-yaw dampers (the lateral bump-stops and the anti-roll bars are in the rig
+        element: :func:`rig3d_forces`)."""
+        for j in range(N_BOGIES):
+            self._flexicoils(j)
+            self._traction_rod(j)
+            self._antiyaw_dampers(j)
+
+    def _flexicoils(self, j: int) -> None:
+        """N_FLEXICOILS (4) CartesianSpringDampers between bogie j and the carbody at
+        (+-half_secondary_spacing_m, +-half_flexicoil_spacing_y_m) on the bogie, at the spring
+        seats' height h_secondary_m.
+
+        Each carries a quarter of the bogie's values: stiffness (k_sx, k_sy, k_sz) / 4, damping
+        (0, c_sy, c_sz) / 4 (the lateral and vertical dampers are in the same elements). Vertical
+        preload: ``preload`` F_sec (offset preload F_sec / (k_sz / 4)), as the primary springs.
+        """
+        p, v3, mbs = self.vehicle, self.v3, self.mbs
         ls, ys = p.half_secondary_spacing_m, v3.half_flexicoil_spacing_y_m
         hs = p.h_secondary_m
-        for j in range(2):
-            for sx in (1.0, -1.0):
-                for sy in (1.0, -1.0):
-                    mbs.CreateCartesianSpringDamper(
-                        itemNumbers=[self.b_bg[j], self.b_cb], localPosition0=[sx * ls, sy * ys, hs - z_b],
-                        localPosition1=[self.x_bogie[j] + sx * ls, sy * ys, hs - z_c],
-                        stiffness=[p.k_sx_N_m / 4, v3.k_sy_N_m / 4, p.k_sz_N_m / 4],
-                        damping=[0.0, v3.c_sy_Ns_m / 4, p.c_sz_Ns_m / 4],
-                        offset=[0.0, 0.0, pre * F_sec / (p.k_sz_N_m / 4)], show=False)
-            # traction rod: a 1 m longitudinal rod at h_traction_rod_m, pinned
-            ht = p.h_traction_rod_m
-            mbs.CreateSpringDamper(itemNumbers=[self.b_bg[j], self.b_cb], localPosition0=[0.0, 0.0, ht - z_b],
-                                   localPosition1=[self.x_bogie[j] - math.copysign(1.0, self.x_bogie[j]), 0.0,
-                                                   ht - z_c],
-                                   stiffness=p.k_tr_N_m, damping=p.c_tr_Ns_m, show=False)
-            if v3.k_tr_y_N_m > 0.0:
-                mbs.CreateCartesianSpringDamper(itemNumbers=[self.b_bg[j], self.b_cb],
-                                                localPosition0=[0.0, 0.0, ht - z_b],
-                                                localPosition1=[self.x_bogie[j], 0.0, ht - z_c],
-                                                stiffness=[0.0, v3.k_tr_y_N_m, 0.0], show=False)
-            # anti-yaw dampers: 1.5 m longitudinal dampers at the bogie sides
+        z_b, z_c = self.z_bogie0, self.z_carbody0
+        n = N_FLEXICOILS
+        for sx in (1.0, -1.0):
             for sy in (1.0, -1.0):
-                ya = sy * v3.half_antiyaw_spacing_m
-                mbs.CreateSpringDamper(itemNumbers=[self.b_bg[j], self.b_cb], localPosition0=[0.0, ya, hs - z_b],
-                                       localPosition1=[self.x_bogie[j] + math.copysign(1.5, self.x_bogie[j]), ya,
-                                                       hs - z_c],
-                                       stiffness=0.0, damping=v3.c_antiyaw_Ns_m, show=False)
-        # ---- axial links (paper 3.1.2, Table 2) ------------------------------------------------
-        lk = r.links
-        half_len = 0.5 * 15.75
+                mbs.CreateCartesianSpringDamper(
+                    itemNumbers=[self.b_bg[j], self.b_cb], localPosition0=[sx * ls, sy * ys, hs - z_b],
+                    localPosition1=[self.x_bogie[j] + sx * ls, sy * ys, hs - z_c],
+                    stiffness=[p.k_sx_N_m / n, v3.k_sy_N_m / n, p.k_sz_N_m / n],
+                    damping=[0.0, v3.c_sy_Ns_m / n, p.c_sz_Ns_m / n],
+                    offset=[0.0, 0.0, self.preload * self.F_sec / (p.k_sz_N_m / n)], show=False)
+
+    def _traction_rod(self, j: int) -> None:
+        """The traction rod of bogie j: a SpringDamper (k_tr, c_tr) along x at h_traction_rod_m,
+        from the bogie pivot to its carbody bracket ``traction_rod_length_m`` inboard (towards the
+        carbody centre), unstressed in the reference configuration (reference length = installed
+        length); pinned at both ends, so it carries only the force along it (small angles: the
+        longitudinal force). With ``k_tr_y_N_m`` > 0 a lateral CartesianSpringDamper at the pivot
+        adds a lateral stiffness."""
+        p, v3, mbs = self.vehicle, self.v3, self.mbs
+        ht = p.h_traction_rod_m
+        z_b, z_c = self.z_bogie0, self.z_carbody0
+        xb = self.x_bogie[j]
+        mbs.CreateSpringDamper(itemNumbers=[self.b_bg[j], self.b_cb], localPosition0=[0.0, 0.0, ht - z_b],
+                               localPosition1=[xb - math.copysign(v3.traction_rod_length_m, xb), 0.0, ht - z_c],
+                               stiffness=p.k_tr_N_m, damping=p.c_tr_Ns_m, show=False)
+        if v3.k_tr_y_N_m > 0.0:
+            mbs.CreateCartesianSpringDamper(itemNumbers=[self.b_bg[j], self.b_cb],
+                                            localPosition0=[0.0, 0.0, ht - z_b],
+                                            localPosition1=[xb, 0.0, ht - z_c],
+                                            stiffness=[0.0, v3.k_tr_y_N_m, 0.0], show=False)
+
+    def _antiyaw_dampers(self, j: int) -> None:
+        """The two anti-yaw dampers of bogie j: SpringDampers with damping c_antiyaw only, along x
+        at y = +-half_antiyaw_spacing_m and the height h_secondary_m, from the bogie frame side (at
+        the bogie centre) to their carbody brackets ``antiyaw_damper_length_m`` outboard. A bogie
+        yaw psi stretches them by +-y_a psi: the yaw damping moment is 2 c_antiyaw y_a^2 psi'."""
+        p, v3, mbs = self.vehicle, self.v3, self.mbs
+        hs = p.h_secondary_m
+        z_b, z_c = self.z_bogie0, self.z_carbody0
+        xb = self.x_bogie[j]
+        for sy in (1.0, -1.0):
+            ya = sy * v3.half_antiyaw_spacing_m
+            mbs.CreateSpringDamper(itemNumbers=[self.b_bg[j], self.b_cb], localPosition0=[0.0, ya, hs - z_b],
+                                   localPosition1=[xb + math.copysign(v3.antiyaw_damper_length_m, xb), ya,
+                                                   hs - z_c],
+                                   stiffness=0.0, damping=v3.c_antiyaw_Ns_m, show=False)
+
+    def _axial_links(self) -> None:
+        """The axial links front and rear (paper 3.1.2, Table 2; ``rig.links``).
+
+        Each link is attached at a carbody end, (+-carbody_length_m / 2, 0, h_link - z_c) in the
+        carbody frame, and runs ``length_m`` outwards to its anchor on the rig at
+        (x_disp +- (L / 2 + length_m), y_disp, h_link + z_disp): a SpringDamper (k_c, c_c) along
+        the link, unstressed as installed (so a z_disp inclines it without a preload), plus a
+        CartesianSpringDamper at the carbody end anchored at the end's own position (x_disp + x_end,
+        y_disp, z_c + z_end): stiffness and damping k_c, c_c laterally and, for ``dof = 5``, vertically
+        (dof 5 holds x, y, z, pitch and yaw of the carbody; dof 2 x, y and yaw). Fills
+        ``_link_geom`` for :func:`link_forces_kernel`.
+        """
+        lk, mbs = self.rig.links, self.mbs
+        half_len = 0.5 * self.v3.carbody_length_m
+        x_disp, y_disp, z_disp, z_c = self.x_disp0, self.y_disp0, self.z_disp0, self.z_carbody0
         self.link_items = []
         self._link_geom = np.zeros((2, 16))
         for sx in (1.0, -1.0):
             end = [sx * half_len, 0.0, lk.height_m - z_c]
             anchor = [x_disp + sx * (half_len + lk.length_m), y_disp, lk.height_m + z_disp]
-            sd = mbs.CreateSpringDamper(itemNumbers=[ground, self.b_cb], localPosition0=anchor,
+            sd = mbs.CreateSpringDamper(itemNumbers=[self._ground, self.b_cb], localPosition0=anchor,
                                         localPosition1=end, stiffness=lk.k_c_N_m, damping=lk.c_c_Ns_m,
                                         show=False)
             kz = lk.k_c_N_m if lk.dof == 5 else 0.0
             cz = lk.c_c_Ns_m if lk.dof == 5 else 0.0
             cart = mbs.CreateCartesianSpringDamper(
-                itemNumbers=[ground, self.b_cb], localPosition0=[x_disp + end[0], y_disp, z_c + end[2]],
+                itemNumbers=[self._ground, self.b_cb], localPosition0=[x_disp + end[0], y_disp, z_c + end[2]],
                 localPosition1=end, stiffness=[0.0, lk.k_c_N_m, kz], damping=[0.0, lk.c_c_Ns_m, cz], show=False)
             self.link_items.append((sd, cart))
             g = self._link_geom[len(self.link_items) - 1]
@@ -434,16 +632,31 @@ class Rig3DPlant:
             g[9:12] = [x_disp + end[0], y_disp, z_c + end[2]]
             g[12], g[13], g[14], g[15] = lk.k_c_N_m, kz, lk.c_c_Ns_m, cz
 
-        # ---- rollers ---------------------------------------------------------------------------
+    def _rollers(self) -> None:
+        """The 8 rollers, one under each wheel at its wheelset's x, each on three Node1D
+        coordinates: the spin (RotationalMass1D, inertia J_r + J_mot, axis along global y, at the
+        height of the pair's roller axis) starting at omega_r0, and the support's x and z (Mass1D,
+        m_r each) on the load-cell springs of the rig element, z starting at the static deflection
+        -W / k_z. Support damping from the damping ratio: c = 2 zeta sqrt(k m_r) (``_sup``)."""
+        from exudyn.utilities import (
+            Node1D,
+            ObjectMass1D,
+            ObjectRotationalMass1D,
+            VObjectMass1D,
+            VObjectRotationalMass1D,
+        )
+        r, mbs = self.rig, self.mbs
+        gr = self._exu.graphics
         ks = r.support
         self._sup = np.array([ks.k_x_N_m, 2 * ks.damping_ratio * math.sqrt(ks.k_x_N_m * r.m_r_kg),
                               ks.k_z_N_m, 2 * ks.damping_ratio * math.sqrt(ks.k_z_N_m * r.m_r_kg)])
         z_axis = [pr.params[4] for pr in self.pairs]
         self.n_th, self.n_x, self.n_z = [], [], []
-        for i in range(8):
+        for i in range(N_ROLLERS):
             side = 1.0 if i % 2 == 0 else -1.0
             # local z of the rotational mass = global +y (the roller axis)
-            gfx = [gr.Cylinder([0, 0, side * 0.55], [0, 0, side * 0.4], r.r_r_m, gr.color.orange, nTiles=32)]
+            gfx = [gr.Cylinder([0, 0, side * GFX_ROLLER_INNER_Y_M], [0, 0, side * GFX_ROLLER_WIDTH_M], r.r_r_m,
+                               gr.color.orange, nTiles=32)]
             nt = mbs.AddNode(Node1D(referenceCoordinates=[0.0], initialVelocities=[self.omega_r0]))
             mbs.AddObject(ObjectRotationalMass1D(nodeNumber=nt, inertia=r.J_roller,
                                                  referencePosition=[self.x_ws[i // 2], 0.0, z_axis[i]],
@@ -460,25 +673,34 @@ class Rig3DPlant:
             self.n_x.append(nx_)
             self.n_z.append(nz_)
 
-        # ---- the rig element ---------------------------------------------------------------------
-        self.T_motor = np.zeros(8)
-        self.C_s = np.zeros(4)
-        self.C_applied = np.zeros(4)
+    def _rig_element(self, warm_start: bool) -> None:
+        """The rig element: one ObjectGenericODE2 (no mass of its own) over the NCOORD coordinates
+        of the wheelsets, bogies, carbody and rollers (layout NW, NB, NC, NTH, NX, NZ), whose
+        force user function :func:`rig3d_forces` returns the 8 wheel–roller contacts, the roller
+        supports, the motor torques T_motor, the brake torques C_s with their reactions on the
+        bogies, the lateral bump-stops and the anti-roll bars. Then assembles the system and maps
+        the element's coordinates to the global ODE2 indices (``_idx``, for :meth:`measure`)."""
+        from exudyn.utilities import ObjectGenericODE2, VObjectGenericODE2
+        exu, mbs, r, v3 = self._exu, self.mbs, self.rig, self.v3
+        self.T_motor = np.zeros(N_ROLLERS)
+        self.C_s = np.zeros(N_WHEELSETS)
+        self.C_applied = np.zeros(N_WHEELSETS)
         self._P8 = np.ascontiguousarray(np.array([pr.params for pr in self.pairs]))
         L, R = self.pairs[0], self.pairs[1]
         self._tables = (L.wheel_table, L.roller_table, R.wheel_table, R.roller_table, L.kalker)
         self._veh = np.array([self.x_bogie[0], self.x_bogie[1], v3.bumpstop_clearance_m,
                               v3.k_bumpstop_N_m, v3.k_antiroll_Nm_rad, r.brake_omega_eps_rad_s])
-        nodes = self.n_ws + self.n_bg + [self.n_cb] + self.n_th + self.n_x + self.n_z
+        bodies = self.n_ws + self.n_bg + [self.n_cb]
+        nodes = bodies + self.n_th + self.n_x + self.n_z
         ref = np.zeros(NCOORD)
-        for k, n in enumerate(self.n_ws + self.n_bg + [self.n_cb]):
+        for k, n in enumerate(bodies):
             ref[6 * k:6 * k + 6] = mbs.GetNode(n)["referenceCoordinates"]
         self._ref = ref
         self._gf = np.zeros(NCOORD)
-        self._diag_uf = np.zeros((8, DIAG_SIZE))
-        self._res_uf = np.zeros((8, NRES))
-        self._Capp_uf = np.zeros(4)
-        self._cache = np.zeros((8, NCACHE)) if warm_start else np.zeros((0, NCACHE))
+        self._diag_uf = np.zeros((N_ROLLERS, DIAG_SIZE))
+        self._res_uf = np.zeros((N_ROLLERS, NRES))
+        self._Capp_uf = np.zeros(N_WHEELSETS)
+        self._cache = np.zeros((N_ROLLERS, NCACHE)) if warm_start else np.zeros((0, NCACHE))
         args = (self._ref, self._P8, *self._tables, self._sup, self.T_motor, self.C_s, self._veh,
                 self._gf, self._diag_uf, self._res_uf, self._Capp_uf, self._cache)
         self._n_calls = [0]
@@ -497,32 +719,34 @@ class Rig3DPlant:
                                                         visualization=VObjectGenericODE2(show=False)))
         mbs.Assemble()
         # global ODE2 indices of the element coordinates, for measure()
-        idx = []
+        idx: list[int] = []
         for n in nodes:
             i0 = mbs.GetNodeODE2Index(n)
-            idx.extend(range(i0, i0 + (6 if n in self.n_ws + self.n_bg + [self.n_cb] else 1)))
+            idx.extend(range(i0, i0 + (6 if n in bodies else 1)))
         self._idx = np.array(idx)
-        self._beta = 1.0 - math.exp(-2.0 * math.pi * rig.drive_bandwidth_hz * dt)
-        # outputs
-        self.theta_r = np.zeros(8)
-        self.omega_r = np.full(8, self.omega_r0)
-        self.omega_w = np.full(4, self.omega_w0)
-        self.T_c = np.zeros(8)
-        self.N_c = np.full(8, self.W_wheel)
-        self.T_lc = np.zeros(8)
-        self.N_lc = np.full(8, self.W_wheel)
-        self.diag = np.zeros((8, DIAG_SIZE))
-        self.res = np.zeros((8, NRES))
+        self._beta = 1.0 - math.exp(-2.0 * math.pi * r.drive_bandwidth_hz * self.dt)
+
+    def _outputs(self) -> None:
+        """The plant's output arrays at their static values (W on every wheel, speeds v0) and the
+        work buffers of :meth:`measure`, :meth:`supervise` and :meth:`record`."""
+        self.theta_r = np.zeros(N_ROLLERS)
+        self.omega_r = np.full(N_ROLLERS, self.omega_r0)
+        self.omega_w = np.full(N_WHEELSETS, self.omega_w0)
+        self.T_c = np.zeros(N_ROLLERS)
+        self.N_c = np.full(N_ROLLERS, self.W_wheel)
+        self.T_lc = np.zeros(N_ROLLERS)
+        self.N_lc = np.full(N_ROLLERS, self.W_wheel)
+        self.diag = np.zeros((N_ROLLERS, DIAG_SIZE))
+        self.res = np.zeros((N_ROLLERS, NRES))
         self._gf_m = np.zeros(NCOORD)
         self._q = np.zeros(NCOORD)
         self._qt = np.zeros(NCOORD)
         self._calls_measured = -1
         #: static wheel load (N), the reference of the wheel-unloading monitor
         self.static_wheel_load = self.W_wheel
-        self._y_ws = np.zeros(4)
+        self._y_ws = np.zeros(N_WHEELSETS)
         self._F_link = np.zeros(4)
         self._F_rec = np.zeros(4)
-        self.measure(exact=True)
 
     # ---- set-up helpers -------------------------------------------------------------------------
     def _static_contact(self, W: float):
@@ -561,9 +785,9 @@ class Rig3DPlant:
             self.C_applied[:] = self._Capp_uf
         self._calls_measured = self._n_calls[0]
         q, qt, res = self._q, self._qt, self.res
-        self.theta_r[:] = q[NTH:NTH + 8]
-        self.omega_r[:] = qt[NTH:NTH + 8]
-        self.omega_w[:] = qt[NW + 4:NW + 24:6]
+        self.theta_r[:] = q[NTH:NTH + N_ROLLERS]
+        self.omega_r[:] = qt[NTH:NTH + N_ROLLERS]
+        self.omega_w[:] = qt[NW + 4:NB:6]
         self.T_c[:] = res[:, R_TC]
         self.N_c[:] = res[:, R_NC]
         self.T_lc[:] = res[:, R_TLC]
@@ -623,10 +847,10 @@ class Rig3DPlant:
         """Fill the 3D signals of recorder row r (``ch(name)`` gives the chunk)."""
         q = self._q
         ch("x_disp")[r] = q[NC] + self.x_disp0
-        ch("y_disp")[r] = q[NW + 1:NW + 24:6] + self.y_disp0
+        ch("y_disp")[r] = q[NW + 1:NB:6] + self.y_disp0
         ch("y_carbody")[r] = q[NC + 1] + self.y_disp0
         ch("z_carbody")[r] = q[NC + 2]
-        ch("yaw_w")[r] = _axle_yaw(q[NW:NW + 24], self._ref[NW:NW + 24])
+        ch("yaw_w")[r] = _axle_yaw(q[NW:NB], self._ref[NW:NB])
         ch("N_c")[r] = self.N_c
         ch("F_lat")[r] = self.res[:, R_FY]
         ch("N_mis")[r] = self.N_lc

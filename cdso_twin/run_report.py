@@ -107,7 +107,8 @@ def _write(r: dict, params: dict, run_path: Path, out: Path) -> list[Path]:
                "| criterion | value | degraded above | invalid above | verdict |", "|---|---|---|---|---|"]
         for k in [k for k in CRITERIA if k in criteria] + [k for k in criteria if k not in CRITERIA]:
             c = criteria[k]
-            md.append(f"| {CRITERIA.get(k, (k,))[0]} | {_fmt(c['value'])} | {c['degraded']:g} | {c['invalid']:g} | {c['verdict']} |")
+            md.append(f"| {CRITERIA.get(k, (k,))[0]} | {_fmt(c['value'])} | {c['degraded']:g} | {c['invalid']:g} "
+                      f"| {c['verdict']} |")
         md.append("")
     md += ["## Rig safety supervisor", ""]
     if len(ev):

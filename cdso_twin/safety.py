@@ -44,8 +44,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from .controller import motor_torque_limit
+from .constants import N_ROLLERS, N_WHEELSETS
 from .params import ParameterError, Validated, param
+from .plant import MULTIBODY_PLANTS, PLANTS
+from .rig import motor_torque_limit
 
 
 @dataclass(frozen=True)
@@ -91,25 +93,29 @@ class SafetyParams(Validated):
                               doc="the controlled stop is simulated at most this long after the trip")
 
 
+#: the plants that feed a monitor: every plant (the drives, speeds and load cells every plant has),
+#: or only the multibody plants (wheel loads, contact geometry, lateral positions, links)
+_ALL, _MB = PLANTS, MULTIBODY_PLANTS
+
 #: monitor -> (unit of its value, places, plants that model it, description)
 MONITORS: dict[str, tuple[str, str, tuple[str, ...], str]] = {
-    "wheel_unloading": ("1", "wheel", ("3d",), "wheel unloading Delta Q / Q"),
-    "derailment_quotient": ("1", "wheel", ("3d",), "Y/Q as a fraction of Nadal's limit"),
-    "flange_contact": ("N", "wheel", ("3d",), "flange contact normal force on a roller"),
-    "lateral_displacement": ("m", "wheelset", ("3d",), "lateral wheelset displacement |y|"),
-    "roller_overspeed": ("1", "wheel", ("3d", "reduced"), "roller speed / omega_max"),
-    "motor_torque_limit": ("s", "wheel", ("3d", "reduced"), "time continuously at the motor torque limit"),
-    "drive_power": ("1", "rig", ("3d", "reduced"), "total drive power / supply rating"),
-    "axial_link_force": ("1", "link", ("3d",), "axial-link force / rating"),
-    "load_cell_range": ("1", "wheel", ("3d", "reduced"), "load-cell force / range"),
-    "macro_slip": ("1", "wheel", ("3d", "reduced"), "wheel-roller creepage |e_rig|"),
+    "wheel_unloading": ("1", "wheel", _MB, "wheel unloading Delta Q / Q"),
+    "derailment_quotient": ("1", "wheel", _MB, "Y/Q as a fraction of Nadal's limit"),
+    "flange_contact": ("N", "wheel", _MB, "flange contact normal force on a roller"),
+    "lateral_displacement": ("m", "wheelset", _MB, "lateral wheelset displacement |y|"),
+    "roller_overspeed": ("1", "wheel", _ALL, "roller speed / omega_max"),
+    "motor_torque_limit": ("s", "wheel", _ALL, "time continuously at the motor torque limit"),
+    "drive_power": ("1", "rig", _ALL, "total drive power / supply rating"),
+    "axial_link_force": ("1", "link", _MB, "axial-link force / rating"),
+    "load_cell_range": ("1", "wheel", _ALL, "load-cell force / range"),
+    "macro_slip": ("1", "wheel", _ALL, "wheel-roller creepage |e_rig|"),
 }
-_COUNT = {"wheel": 8, "wheelset": 4, "link": 2, "rig": 1}
+_COUNT = {"wheel": N_ROLLERS, "wheelset": N_WHEELSETS, "link": 2, "rig": 1}
 _OFFSETS: dict[str, int] = {}
 _n = 0
-for _name, (_, _place, _, _) in MONITORS.items():
+for _name, _row in MONITORS.items():
     _OFFSETS[_name] = _n
-    _n += _COUNT[_place]
+    _n += _COUNT[_row[1]]
 #: number of monitored values (all monitors, all places)
 N_VALUES = _n
 #: value index -> (monitor, place index)
@@ -128,7 +134,7 @@ L_WARN, L_TRIP, L_PERSIST, L_ON = range(4)
 
 def nadal_limit(gamma_rad: float, mu: float) -> float:
     """Nadal's flange-climb limit (Y/Q)_lim = (tan g - mu) / (1 + mu tan g) at the contact angle g
-    (rad) and friction mu (facts: 1.2 at 70 deg and mu = 0.36)."""
+    (rad) and friction mu (docs/decisions.md#safety-limits: 1.2 at 70 deg and mu = 0.36)."""
     t = math.tan(gamma_rad)
     return (t - mu) / (1.0 + mu * t)
 
@@ -203,7 +209,7 @@ def _common(omega_w, omega_r, T_motor, T_lc, N_lc, c, work, dt, r_w, r_r):
     """Monitors both plants have. c: consts (see Supervisor)."""
     T_nom, omega_base, omega_max, P_supply, range_x, range_z, v_min = c[0], c[1], c[2], c[3], c[4], c[5], c[6]
     P = 0.0
-    for i in range(8):
+    for i in range(N_ROLLERS):
         wr = omega_r[i]
         a = abs(wr)
         work[O_SPEED + i, W_VAL] = a / omega_max
@@ -243,7 +249,7 @@ def supervise_3d(omega_w, omega_r, T_motor, T_lc, N_lc, c, work, lim, dt, r_w, r
     _common(omega_w, omega_r, T_motor, T_lc, N_lc, c, work, dt, r_w, r_r)
     Q0, mu, tan_fl, rating = c[7], c[8], c[9], c[10]
     iN, iang, iact, nd, ify, inc = idx[0], idx[1], idx[2], idx[3], idx[4], idx[5]
-    for i in range(8):
+    for i in range(N_ROLLERS):
         Q = res[i, inc]
         work[O_UNLOAD + i, W_VAL] = (Q0 - Q) / Q0
         g = 0.0
@@ -260,7 +266,7 @@ def supervise_3d(omega_w, omega_r, T_motor, T_lc, N_lc, c, work, lim, dt, r_w, r
         nadal = (t - mu) / (1.0 + mu * t)
         yq = abs(res[i, ify]) / Q if Q > 1.0 else 0.0
         work[O_YQ + i, W_VAL] = yq / nadal
-    for w in range(4):
+    for w in range(N_WHEELSETS):
         work[O_LAT + w, W_VAL] = abs(y_ws[w])
     for j in range(2):
         work[O_LINK + j, W_VAL] = math.sqrt(F_link[2 * j] ** 2 + F_link[2 * j + 1] ** 2) / rating

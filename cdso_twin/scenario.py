@@ -36,15 +36,26 @@ from typing import Any
 
 from . import resources
 from .adhesion import AdhesionParams
+from .constants import G_ACC
 from .controller import ControllerParams
 from .estimator import EstimatorParams
-from .params import (ParameterError, Validated, apply_overrides, field_meta, from_mapping, param, read_toml,
-                     to_dict, with_line)
-from .rig_reduced import RigParams
+from .params import (
+    ParameterError,
+    Validated,
+    apply_overrides,
+    field_meta,
+    from_mapping,
+    param,
+    read_toml,
+    to_dict,
+    with_line,
+)
+from .plant import MULTIBODY_PLANTS
+from .rig import RigParams
 from .safety import SafetyParams
 from .solver import SolverSettings
-from .vehicle import G_ACC, VehicleParams
 from .validity import ValidityParams
+from .vehicle import VehicleParams
 from .vehicle3d import Vehicle3DParams
 from .wsp import WSPParams
 
@@ -89,16 +100,16 @@ class TestSpec(Validated):
     transient_s: float = param(1.0, unit="s", ge=0.0,
                                doc="initial transient excluded from the after-transient error metrics")
     wsp_enabled: bool = param(True, doc="on-board WSP active (false: C_s = C)")
-    x_disp_m: float = param(0.0, unit="m", ge=-0.05, le=0.05, plants=("3d",),
+    x_disp_m: float = param(0.0, unit="m", ge=-0.05, le=0.05, plants=MULTIBODY_PLANTS,
                             doc="initial x displacement (Table 2): the vehicle stands this far ahead of the "
                                 "roller crowns, the axial links anchored there")
-    y_disp_m: float = param(0.0, unit="m", ge=-0.01, le=0.01, plants=("3d",),
+    y_disp_m: float = param(0.0, unit="m", ge=-0.01, le=0.01, plants=MULTIBODY_PLANTS,
                             doc="initial y displacement (Table 2): the vehicle stands this far to the left of "
                                 "the rollers' centre line, the axial links anchored there")
-    z_disp_m: float = param(0.0, unit="m", ge=-0.2, le=0.2, plants=("3d",),
+    z_disp_m: float = param(0.0, unit="m", ge=-0.2, le=0.2, plants=MULTIBODY_PLANTS,
                             doc="initial z displacement (Table 2): the axial links' anchors on the rig are "
                                 "this much higher than their carbody ends (inclined links)")
-    settle_s: float = param(0.5, unit="s", ge=0.0, le=10.0, plants=("3d",),
+    settle_s: float = param(0.5, unit="s", ge=0.0, le=10.0, plants=MULTIBODY_PLANTS,
                             doc="3D plant: time the vehicle settles on the spinning rollers (brake held, "
                                 "motors balancing it) before the HIL engages")
     initial_brake_applied: bool = param(True, doc="test procedure: the rig holds the speed with the brake "
@@ -110,7 +121,8 @@ class TestSpec(Validated):
 class HILSpec(Validated):
     """HIL sampling."""
 
-    rate_hz: float = param(5000.0, unit="Hz", ge=1000.0, le=10000.0, doc="HIL sample rate (facts decision 8)")
+    rate_hz: float = param(5000.0, unit="Hz", ge=1000.0, le=10000.0,
+                           doc="HIL sample rate (docs/decisions.md, decision 8)")
 
 
 @dataclass(frozen=True)
@@ -283,7 +295,7 @@ def _resolve_profiles(kind: str, table: dict, folders: list[Path], source: str, 
     out = table
     for dotted in PROFILE_KEYS.get(kind, ()):
         *parents, leaf = dotted.split(".")
-        node = table
+        node: Any = table
         for part in parents:
             node = node.get(part) if isinstance(node, dict) else None
         if not isinstance(node, dict) or not isinstance(node.get(leaf), str):

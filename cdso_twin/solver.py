@@ -5,17 +5,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .params import Validated, param
-
+from .plant import PLANT_REDUCED, REGISTRY
 
 #: default Newton settings per plant (relative tolerance, absolute tolerance, modified-Newton
-#: contractivity), README "Numerical methods". The reduced plant is cheap and solved tightly with
-#: Exudyn's default contractivity 0.5. On the 3D plant each residual costs ~40-55 us (8
-#: contacts); with contractivity 0.1 the Jacobian is refreshed as soon as an iteration reduces the
-#: error by less than 10x (once the creep has built up, at brake releases), which halves the
-#: iterations at 1e-4. Against a 1e-8 solve (brake held, a motor-torque step, 0.3 s): 3.6e-5 rad/s
-#: and 0.05 N, against 3.3e-3 rad/s and 5.5 N at 1e-2 (tests/test_rig3d.py::
-#: test_newton_tolerance_of_the_3d_plant); the time-step error in that transient is ~6e-4 rad/s.
-PLANT_NEWTON = {"reduced": (1e-8, 1e-6, 0.5), "3d": (1e-4, 1e-6, 0.1)}
+#: contractivity): each plant's ``newton`` in the registry (cdso_twin.plant.REGISTRY, where their
+#: reasons are given)
+PLANT_NEWTON = {name: entry.newton for name, entry in REGISTRY.items()}
 
 
 @dataclass(frozen=True)
@@ -24,7 +19,7 @@ class SolverSettings(Validated):
 
     The defaults (implicit generalized-alpha, one step per HIL period, modified Newton) were
     chosen from the accuracy check against a run with a 10x smaller step (tests/test_rig_reduced.py
-    and README "Solver settings").
+    and docs/validation.md, "Numerical methods").
     """
 
     solver: str = param("GeneralizedAlpha", choices=("GeneralizedAlpha", "TrapezoidalIndex2"),
@@ -47,7 +42,7 @@ class SolverSettings(Validated):
         return (pick(self.newton_relative_tolerance, rel), pick(self.newton_absolute_tolerance, ab),
                 pick(self.modified_newton_contractivity, con))
 
-    def simulation_settings(self, dt_hil: float, t_end: float, plant: str = "reduced"):
+    def simulation_settings(self, dt_hil: float, t_end: float, plant: str = PLANT_REDUCED):
         """exu.SimulationSettings for a run to t_end with `steps_per_tick` steps per HIL period."""
         import exudyn as exu
 
@@ -101,8 +96,10 @@ def run_sampled(mbs, settings: SolverSettings, plant: str, dt: float, t_end: flo
 
     mbs.SetPreStepUserFunction(pre_step)
     solver = exu.MainSolverImplicitSecondOrder()
-    ok = solver.SolveSystem(mbs, settings.simulation_settings(dt, t_end, plant))
+    # (exudyn 1.13's stubs declare these methods without 'self': mypy cannot check the calls)
+    ok = solver.SolveSystem(mbs, settings.simulation_settings(dt, t_end, plant))  # type: ignore[call-arg]
     mbs.SetPreStepUserFunction(0)
     if not ok and not stopped[0]:
         raise RuntimeError(f"Exudyn solver failed at t = {t_last[0]:.4f} s "
-                           f"(Newton did not converge; {solver.GetErrorString().strip() or 'no message'})")
+                           f"(Newton did not converge; "
+                           f"{solver.GetErrorString().strip() or 'no message'})")  # type: ignore[misc]

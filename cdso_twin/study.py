@@ -52,19 +52,17 @@ import random
 import signal
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import Executor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from . import __version__
+from .metrics import INDEX_METRICS  # the metrics copied into the index (the table: cdso_twin.metrics)
 from .params import ParameterError, Validated, from_mapping, param, read_toml, with_line
+from .plant import DEFAULT_PLANT, PLANTS
 from .scenario import Scenario, ignored_keys, load_scenario_data
-
-#: summary metrics copied into the study index and the report
-INDEX_METRICS = ("stopping_distance_m", "stopping_time_s", "max_abs_e_c_after_transient",
-                 "max_abs_e_omega_after_transient", "max_abs_x_disp_after_transient",
-                 "max_abs_y_disp_after_transient", "mean_adhesion_used", "adhesion_utilisation")
 
 
 @dataclass(frozen=True)
@@ -74,8 +72,8 @@ class StudyHeader(Validated):
     name: str = param(doc="study name (default output folder results/<name>/)")
     scenario: str = param(doc="base scenario file, relative to the study file")
     description: str = param("", doc="free text")
-    plant: str = param("3d", choices=("reduced", "3d"),        # "3d": cdso_twin.hil.DEFAULT_PLANT
-                       doc="plant model of every case (default 3d, as for cdso-twin run)")
+    plant: str = param(DEFAULT_PLANT, choices=PLANTS,          # the registry cdso_twin.plant.REGISTRY
+                       doc=f"plant model of every case (default {DEFAULT_PLANT}, as for cdso-twin run)")
     case_wall_time_limit_s: float = param(900.0, unit="s", gt=0.0, doc="a case running longer is stopped as failed")
 
 
@@ -264,12 +262,42 @@ TIMEOUT_SUFFIX = ".timeout"      # the watchdog's message: the case overran its 
 _HARD_EXTRA_S = 2.0
 
 
-def inputs_sha256(parameters: dict, plant: str) -> str:
+def inputs_sha256(parameters: dict, plant: str, profiles: dict | None = None) -> str:
     """Content hash of a case's inputs: the resolved parameters (``Scenario.parameters()``, or the
-    ``parameters`` JSON of a case file) without their machine-specific ``sources`` paths, and the plant."""
+    ``parameters`` JSON of a case file) without their machine-specific ``sources`` paths, the plant,
+    and the sha256 of the content of every profile file the parameters name (``profiles``: key ->
+    sha256, from :func:`profile_sha256` or a case file's ``profile_files`` attribute), so that an
+    edited measured profile re-runs its cases although its file name is unchanged."""
     p = {k: v for k, v in parameters.items() if k != "sources"}
-    blob = json.dumps({"parameters": p, "plant": plant}, sort_keys=True)
+    blob = json.dumps({"parameters": p, "plant": plant, "profiles": dict(sorted((profiles or {}).items()))},
+                      sort_keys=True)
     return hashlib.sha256(blob.encode("utf-8")).hexdigest()
+
+
+def _profiles_used(profiles: dict[str, str], plant: str) -> dict[str, str]:
+    """The profile hashes the plant uses (the reduced plant has no contact geometry)."""
+    from .scenario import plants_of
+    return {k: v for k, v in profiles.items() if plant in (plants_of(k) or (plant,))}
+
+
+def profile_sha256(sc: Scenario, plant: str) -> dict[str, str]:
+    """key -> sha256 of the profile files a scenario's rig names and the plant uses ('' for the
+    built-in profiles)."""
+    from .output import profile_files
+    return _profiles_used({k: v["sha256"] for k, v in profile_files(sc).items()}, plant)
+
+
+def scenario_inputs_sha256(sc: Scenario, plant: str) -> str:
+    """:func:`inputs_sha256` of a resolved scenario."""
+    return inputs_sha256(sc.parameters(), plant, profile_sha256(sc, plant))
+
+
+def _file_profiles(attrs: dict) -> dict[str, str]:
+    try:
+        found = {k: v["sha256"] for k, v in json.loads(attrs.get("profile_files", "{}") or "{}").items()}
+    except (ValueError, TypeError, KeyError, AttributeError):
+        return {}
+    return _profiles_used(found, str(attrs.get("plant", "")))
 
 
 def _changed_keys(old: dict, new: dict) -> list[str]:
@@ -604,13 +632,16 @@ def _check_case_file(path: Path, sc: Scenario, plant: str) -> tuple[dict | None,
         params = json.loads(a["parameters"])
     except (KeyError, ValueError):
         return None, f"{path.name} has no readable 'parameters' attribute"
-    if inputs_sha256(params, a.get("plant", "")) != inputs_sha256(sc.parameters(), plant):
+    have = inputs_sha256(params, a.get("plant", ""), _file_profiles(a))
+    if have != scenario_inputs_sha256(sc, plant):
         if a.get("plant") != plant:
             return None, f"plant changed ({a.get('plant')} -> {plant})"
         keys = _changed_keys(params, sc.parameters())
+        now = profile_sha256(sc, plant)
+        keys += [f"the content of the {k} file" for k, v in _file_profiles(a).items() if now.get(k) != v]
         shown = ", ".join(keys[:6]) + (f", ... ({len(keys)} keys)" if len(keys) > 6 else "")
         return None, "inputs changed" + (f" ({shown})" if keys else "")
-    info["inputs_sha256"] = inputs_sha256(params, a.get("plant", ""))
+    info["inputs_sha256"] = have
     return info, ""
 
 
@@ -643,7 +674,7 @@ def _plan(study: Study, out: Path, index: StudyIndex, say: Callable[[str], None]
         say(f"case {cid}: no longer in the study -> dropped from the index (its files are left as they are)")
     for case in study.cases:
         sc = study.scenarios[case.id]
-        want = inputs_sha256(sc.parameters(), plant)
+        want = scenario_inputs_sha256(sc, plant)
         rec = index.records.get(case.id)
         case_file = out / f"{case.id}.h5"
         why = ""
@@ -659,7 +690,7 @@ def _plan(study: Study, out: Path, index: StudyIndex, say: Callable[[str], None]
                 elif not why and rec.get("inputs_sha256") != want:
                     why = ("the index record has no input hash (written by an older cdso_twin)"
                            if not rec.get("inputs_sha256") else "the index record does not match its case file")
-                elif not why and info["attrs"].get("status") != rec["status"]:
+                elif not why and info is not None and info["attrs"].get("status") != rec["status"]:
                     why = (f"the index says {rec['status']} but {case_file.name} holds a run that is "
                            f"{info['attrs'].get('status')}")
                 if not why:
@@ -809,7 +840,7 @@ class _Execution:
     #: pool breaks in a row that cannot be pinned on a case before the remaining cases are failed
     MAX_BLIND_BREAKS = 3
 
-    def __init__(self, study, out, index, executor, workers, runner, say, bar, on_case):
+    def __init__(self, study, out, index, executor, workers, runner, say, bar, on_case) -> None:
         self.study, self.out, self.index = study, out, index
         self.own = executor is None
         self.ex = executor
@@ -824,7 +855,7 @@ class _Execution:
 
     def finish(self, case: Case, result: dict) -> None:
         sc = self.study.scenarios[case.id]
-        rec = _record(case, result, inputs_sha256(sc.parameters(), self.study.header.plant))
+        rec = _record(case, result, scenario_inputs_sha256(sc, self.study.header.plant))
         self.finished.add(case.id)
         self.index.set(case.id, rec)
         line = _case_line(rec)

@@ -88,9 +88,9 @@ class Verdict:
 
 def motor_at_limit(T_motor: np.ndarray, omega_r: np.ndarray, T_nom: float, omega_base: float,
                    omega_max: float, tol: float = 0.995) -> np.ndarray:
-    """Boolean (n, 8): the motor at its torque envelope (cdso_twin.controller.motor_torque_limit)
+    """Boolean (n, 8): the motor at its torque envelope (cdso_twin.rig.motor_torque_limit)
     or at its maximum speed."""
-    from .controller import motor_torque_limits
+    from .rig import motor_torque_limits
     lim = motor_torque_limits(np.ascontiguousarray(omega_r, dtype=float), T_nom, omega_base, omega_max)
     return (np.abs(T_motor) >= tol * lim) | (np.abs(omega_r) >= omega_max)
 

@@ -39,17 +39,15 @@ The error against a 10x finer step is checked in ``tests/test_vehicle.py``.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 from scipy.linalg import expm
 
-from .adhesion import AdhesionParams, solve_adhesion
+from .adhesion import A_FMAX, A_VMIN, AdhesionParams, adhesion_law, law_id, law_vector
+from .constants import G_ACC, N_WHEELSETS
 from .params import ParameterError, Validated, param
-
-G_ACC = 9.81  # m/s^2
 
 
 @dataclass(frozen=True)
@@ -78,7 +76,8 @@ class VehicleParams(Validated):
     c_px_Ns_m: float = param(2.0e4, unit="N s/m", ge=0.0, doc="primary longitudinal damping per axlebox")
     k_sz_N_m: float = param(2.4e6, unit="N/m", gt=0.0, doc="secondary vertical stiffness per bogie")
     c_sz_Ns_m: float = param(6.0e4, unit="N s/m", ge=0.0, doc="secondary vertical damping per bogie")
-    k_sx_N_m: float = param(3.0e5, unit="N/m", ge=0.0, doc="secondary longitudinal (flexicoil shear) stiffness per bogie")
+    k_sx_N_m: float = param(3.0e5, unit="N/m", ge=0.0,
+                            doc="secondary longitudinal (flexicoil shear) stiffness per bogie")
     k_tr_N_m: float = param(1.0e7, unit="N/m", gt=0.0, doc="traction rod stiffness per bogie")
     c_tr_Ns_m: float = param(2.0e4, unit="N s/m", ge=0.0, doc="traction rod damping per bogie")
     k_track_N_m: float = param(2.0e8, unit="N/m", gt=0.0, doc="vertical track stiffness under one wheelset")
@@ -244,23 +243,23 @@ def wheel_speed_update(omega: float, C: float, T: float, r: float, h_over_J: flo
 
 
 @njit(cache=True)
-def _solve_T(v_free, GvT, omega, C_in, N, f_prev, h_over_J, r, adh, T_out, f_out, e_out, lam_out, W_out):
-    """Implicit tangential forces at the end of the step (see module docstring)."""
-    mu_c, mu_rec, tau, G, ab_ref, Q_ref, C11, k_A, k_S, v_min = (adh[0], adh[1], adh[2], adh[3], adh[4],
-                                                               adh[5], adh[6], adh[7], adh[8], adh[9])
-    n = 4
-    for sweep in range(20):
+def _solve_T(v_free, GvT, omega, C_in, N, f_prev, h_over_J, r, law, adh, T_out, f_out, e_out, lam_out, W_out):
+    """Implicit tangential forces at the end of the step (see module docstring); the adhesion law
+    ``law`` with its vector ``adh`` (cdso_twin.adhesion.adhesion_law)."""
+    v_min, f_max = adh[A_VMIN], adh[A_FMAX]
+    n = N_WHEELSETS
+    for _sweep in range(20):
         change = 0.0
         for i in range(n):
             v_other = v_free[i]
             for j in range(n):
                 if j != i:
                     v_other += GvT[i, j] * T_out[j]
-            bound = 1.5 * max(mu_rec, mu_c) * N[i] + 1.0
+            bound = 1.5 * f_max * N[i] + 1.0
             lo, hi = -bound, bound
             T = T_out[i]
             f = f_prev[i]
-            for it in range(60):
+            for _it in range(60):
                 v = v_other + GvT[i, i] * T
                 om = wheel_speed_update(omega[i], C_in[i], T, r, h_over_J)
                 locked = om == 0.0 and C_in[i] < 0.0
@@ -268,7 +267,7 @@ def _solve_T(v_free, GvT, omega, C_in, N, f_prev, h_over_J, r, adh, T_out, f_out
                 if vr < v_min:
                     vr = v_min
                 e = (v - r * om) / vr
-                f, lam, W, dfde = solve_adhesion(e, N[i], mu_c, mu_rec, tau, G, ab_ref, Q_ref, C11, k_A, k_S, f)
+                f, lam, W, dfde = adhesion_law(law, e, N[i], adh, f)
                 R = T - f * N[i]
                 if R > 0.0:
                     hi = T
@@ -293,7 +292,7 @@ def _solve_T(v_free, GvT, omega, C_in, N, f_prev, h_over_J, r, adh, T_out, f_out
             om = wheel_speed_update(omega[i], C_in[i], T, r, h_over_J)
             vr = max(abs(v), v_min)
             e = (v - r * om) / vr
-            f, lam, W, dfde = solve_adhesion(e, N[i], mu_c, mu_rec, tau, G, ab_ref, Q_ref, C11, k_A, k_S, f)
+            f, lam, W, dfde = adhesion_law(law, e, N[i], adh, f)
             change = max(change, abs(T - T_out[i]))
             T_out[i] = T
             f_out[i] = f
@@ -305,7 +304,7 @@ def _solve_T(v_free, GvT, omega, C_in, N, f_prev, h_over_J, r, adh, T_out, f_out
 
 
 @njit(cache=True)
-def _step(y, omega, phi, Phi, Gam, GvT, iv, iz, C_in, h, h_over_J, r, k_t, c_t, adh,
+def _step(y, omega, phi, Phi, Gam, GvT, iv, iz, C_in, h, h_over_J, r, k_t, c_t, law, adh,
           T, f, e, lam, W, N, y_tmp):
     n2 = y.shape[0]
     for i in range(4):
@@ -322,7 +321,7 @@ def _step(y, omega, phi, Phi, Gam, GvT, iv, iz, C_in, h, h_over_J, r, k_t, c_t, 
     v_free = np.empty(4)
     for i in range(4):
         v_free[i] = y_tmp[iv[i]]
-    _solve_T(v_free, GvT, omega, C_in, N, f, h_over_J, r, adh, T, f, e, lam, W)
+    _solve_T(v_free, GvT, omega, C_in, N, f, h_over_J, r, law, adh, T, f, e, lam, W)
     for a in range(n2):
         s = y_tmp[a]
         for k in range(4):
@@ -349,9 +348,9 @@ class VirtualVehicle:
         self._iv = np.array([n + _idx_w(i) for i in range(4)])
         self._iz = np.array([_idx_w(i) + 1 for i in range(4)])
         self._GvT = np.ascontiguousarray(self.Gam[np.ix_(self._iv, np.arange(4))])
-        a = adhesion
-        self._adh = np.array([a.mu_c, a.mu_rec, a.tau_m_per_J, a.G_Pa, a.ab_ref_m2, a.Q_ref_N, a.C11,
-                              a.k_A, a.k_S, a.v_min_m_s])
+        # the adhesion law, chosen once by the parameter set (cdso_twin.adhesion: the seam)
+        self._law = law_id(adhesion)
+        self._adh = law_vector(adhesion)
         q0, N0 = static_equilibrium(p)
         self.N_static = N0
         self.y = np.zeros(2 * n)
@@ -389,7 +388,7 @@ class VirtualVehicle:
         p = self.p
         _step(self.y, self.omega_ws, self.phi_ws, self.Phi, self.Gam, self._GvT, self._iv, self._iz,
               np.ascontiguousarray(C_in, dtype=np.float64), self.dt, self.dt / p.J_w_kgm2, p.r_w_m,
-              p.k_track_N_m, p.c_track_Ns_m, self._adh, self.T_sim, self.mu_sim, self.e, self.lam,
+              p.k_track_N_m, p.c_track_Ns_m, self._law, self._adh, self.T_sim, self.mu_sim, self.e, self.lam,
               self.W_sp, self.N_cs, self._y_tmp)
 
 

@@ -1,4 +1,4 @@
-"""On-board Wheel Slide Protection (WSP) of the virtual vehicle (paper 3.1.1, facts decision 10).
+"""On-board Wheel Slide Protection (WSP) of the virtual vehicle (paper 3.1.1, docs/decisions.md, decision 10).
 
 Block ``wsp``: inputs the brake demand ``C`` (N m, per wheelset) and the measured wheelset speeds
 ``omega_w`` (rad/s), both latched at the previous HIL tick; outputs the modulated torques ``C_s``
@@ -80,7 +80,7 @@ block is a pass-through: ``C_s = C`` exactly, sliding 0, command APPLY (``V_ref`
 still estimated, for logging).
 
 All threshold, rate and time-constant defaults are **estimates of typical WSP practice**
-(facts decision 10; the paper does not give them): see ``models/wsp_default.toml``.
+(docs/decisions.md, decision 10; the paper does not give them): see ``models/wsp_default.toml``.
 """
 
 from __future__ import annotations

@@ -13,12 +13,14 @@ N = 176580.0
 
 
 def solve(e, N=N, p=P, f0=0.0):
-    return solve_adhesion(e, N, p.mu_c, p.mu_rec, p.tau_m_per_J, p.G_Pa, p.ab_ref_m2, p.Q_ref_N, p.C11,
-                          p.k_A, p.k_S, f0)
+    pt = p.patch
+    return solve_adhesion(e, N, p.mu_c, p.mu_rec, p.tau_m_per_J, pt.G_Pa, pt.ab_ref_m2, pt.Q_ref_N, pt.C11,
+                          pt.k_A, pt.k_S, f0)
 
 
 def curve(e, mu, N=N, p=P):
-    return creep_curve(e, N, mu, p.G_Pa, p.ab_ref_m2, p.Q_ref_N, p.C11, p.k_A, p.k_S)[0]
+    pt = p.patch
+    return creep_curve(e, N, mu, pt.G_Pa, pt.ab_ref_m2, pt.Q_ref_N, pt.C11, pt.k_A, pt.k_S)[0]
 
 
 def test_lambda_limits_and_monotone():
@@ -87,6 +89,71 @@ def test_polach_saturates_at_mu():
 def test_bad_adhesion_parameters():
     from cdso_twin.params import ParameterError, from_mapping
     with pytest.raises(ParameterError, match="k_S <= k_A"):
-        from_mapping(AdhesionParams, {"k_A": 0.1, "k_S": 0.3}, "x.toml")
+        from_mapping(AdhesionParams, {"patch": {"k_A": 0.1, "k_S": 0.3}}, "x.toml")
     with pytest.raises(ParameterError, match="unique solution"):
         from_mapping(AdhesionParams, {"mu_c": 0.02, "mu_rec": 0.3}, "x.toml")
+    # the recovery's consistency rules belong to the law that recovers: the constant law ignores mu_rec
+    assert from_mapping(AdhesionParams, {"law": "constant", "mu_c": 0.2, "mu_rec": 0.1}, "x.toml").mu_c == 0.2
+    with pytest.raises(ParameterError, match="must be one of"):
+        from_mapping(AdhesionParams, {"law": "linear"}, "x.toml")
+
+
+# ------------------------------------------------------------------------------- the law seam
+
+def _history(adhesion, C_brake=9.5e3, n=10000, dt=2e-4):
+    """sha256 of the virtual vehicle's state, tick by tick, braking from 80 km/h, and the vehicle."""
+    import hashlib
+
+    from cdso_twin.vehicle import VehicleParams, VirtualVehicle
+    veh = VirtualVehicle(VehicleParams(), adhesion, dt, 80 / 3.6)
+    h = hashlib.sha256()
+    C = np.full(4, -C_brake)
+    for _ in range(n):
+        veh.update(C)
+        for a in (veh.y, veh.omega_ws, veh.T_sim, veh.mu_sim, veh.W_sp, veh.lam):
+            h.update(a.tobytes())
+    return h.hexdigest(), veh
+
+
+def test_the_energetic_law_behind_the_seam_is_bit_identical_to_before():
+    """The paper's law (the default) through cdso_twin.adhesion.adhesion_law gives the numbers the
+    vehicle gave when it called solve_adhesion itself (recorded before the seam was introduced:
+    2 s of braking at 9.5 kN m, the wheelsets sliding at 15 % with the recovery active)."""
+    assert AdhesionParams().law == "energetic"
+    digest, veh = _history(AdhesionParams(law="energetic"))
+    assert np.all(veh.e > 0.14) and veh.lam.max() > 0.6
+    assert veh.x.hex() == "0x1.53aee0918d2e4p+5" and veh.v.hex() == "0x1.4211f203d4bdbp+4"
+    assert digest == "49c5b138afe6bd3a53c0c439a4d584aa6055b4df9c8c81a19253e050ebee0361"
+
+
+def test_the_constant_law_is_polach_at_mu_c_without_recovery():
+    """law = "constant" is f = f_d(e): bit for bit the energetic law with tau = 0 and mu_rec = mu_c
+    (the same creep curve, the same bracket of the force solve), and lambda stays 0."""
+    a, va = _history(AdhesionParams(law="constant", mu_c=0.1, mu_rec=0.15, tau_m_per_J=1.9e-4), n=4000)
+    b, _ = _history(AdhesionParams(law="energetic", mu_c=0.1, mu_rec=0.1, tau_m_per_J=0.0), n=4000)
+    assert a == b and np.all(va.lam == 0.0) and np.all(va.e > 0.1)
+
+
+def test_the_constant_law_gives_the_closed_form_stopping_distance():
+    """Brake demand 0.08 below the constant adhesion 0.15: s = v0^2 / (2 a), a = 4 C / (r_w M_eq)
+    (cdso_twin.vehicle.ideal_stopping_distance; as test_vehicle's tau = 0 case, here by the law)."""
+    from cdso_twin.constants import G_ACC
+    from cdso_twin.vehicle import VehicleParams, VirtualVehicle, ideal_stopping_distance
+    P, v0, dt = VehicleParams(), 80 / 3.6, 2e-4
+    C_brake = 0.08 * P.mass_kg * G_ACC / 4 * P.r_w_m
+    veh = VirtualVehicle(P, AdhesionParams(law="constant", mu_c=0.15), dt, v0)
+    C = np.full(4, -C_brake)
+    while veh.v > 0.05:
+        veh.update(C)
+    assert veh.x == pytest.approx(ideal_stopping_distance(P, v0, C_brake), rel=0.01)
+    assert np.all(veh.lam == 0.0)
+
+
+def test_every_law_of_the_registry_is_a_choice_and_dispatches():
+    from cdso_twin.adhesion import ADHESION_LAWS, adhesion_law, law_id, law_vector
+    assert AdhesionParams.__dataclass_fields__["law"].metadata["choices"] == tuple(ADHESION_LAWS)
+    assert len({entry.id for entry in ADHESION_LAWS.values()}) == len(ADHESION_LAWS)
+    for name in ADHESION_LAWS:
+        p = AdhesionParams(law=name)
+        f, lam, W, dfde = adhesion_law(law_id(p), 0.05, N, law_vector(p), 0.0)
+        assert 0.0 < f <= p.mu_rec and dfde >= 0.0 and W == pytest.approx(f * N * 0.05)

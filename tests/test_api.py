@@ -211,7 +211,8 @@ def test_plot_gives_figures_and_leaves_the_backend(res, tmp_path):
 def test_no_backend_switch_and_no_pyplot_in_a_fresh_process(saved):
     # a process with its own backend (svg) opens the run file and plots: backend kept, no pyplot
     code = ("import sys, matplotlib; matplotlib.use('svg'); import cdso_twin; "
-            f"r = cdso_twin.open_run({str(saved)!r}); figs = r.plot(); r.plot('C_s')[0].savefig({str(saved)!r} + '.png'); "
+            f"r = cdso_twin.open_run({str(saved)!r}); figs = r.plot(); "
+            f"r.plot('C_s')[0].savefig({str(saved)!r} + '.png'); "
             "assert matplotlib.get_backend() == 'svg', matplotlib.get_backend(); "
             "assert 'matplotlib.pyplot' not in sys.modules; print(len(figs))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300)
@@ -227,7 +228,7 @@ def test_import_cdso_twin_stays_light():
 
 
 #: library files still calling matplotlib.use (not the API's files; to be fixed by their owners)
-_USE_PENDING = {"contact/report.py"}
+_USE_PENDING: set[str] = set()
 
 
 def test_library_code_does_not_switch_the_backend():

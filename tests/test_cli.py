@@ -1,8 +1,17 @@
 """Command line: bad input gives a clear error and writes nothing."""
 
+import os
+import signal
+import subprocess
+import sys
+import time
+import types
+from pathlib import Path
+
+import h5py
 import pytest
 
-from cdso_twin import SCENARIOS_DIR
+from cdso_twin import SCENARIOS_DIR, cli
 from cdso_twin.cli import main
 
 NOMINAL = str(SCENARIOS_DIR / "nominal_braking.toml")
@@ -36,18 +45,6 @@ def test_check_validates_without_running(capsys):
 
 
 # ------------------------------------------------------------------------------- issue 8
-
-import os
-import signal
-import subprocess
-import sys
-import time
-import types
-from pathlib import Path
-
-import h5py
-
-from cdso_twin import cli
 
 ROOT = Path(__file__).resolve().parent.parent
 FAST = ["--plant", "reduced", "--set", "test.speed_kmh=20", "--no-progress", "--no-plots"]

@@ -1,6 +1,5 @@
 """The hot path inside Exudyn: a wheelset on two rollers (ObjectGenericODE2 per wheel)."""
 
-import math
 
 import numpy as np
 import pytest

@@ -10,8 +10,7 @@ from scipy.spatial.transform import Rotation
 from cdso_twin.contact.hertz import hertz_from_load
 from cdso_twin.contact.reference import ReferenceContact
 from cdso_twin.contact.report import geometry_table, rigid_contact
-from cdso_twin.contact.wheel_roller import (D, DIAG_SIZE, NCONT, ND, WheelRollerPair,
-                                            make_force_user_function)
+from cdso_twin.contact.wheel_roller import D, DIAG_SIZE, NCONT, ND, WheelRollerPair, make_force_user_function
 
 CASES = [dict(), dict(alpha=1 / 40), dict(alpha=0.0), dict(r_roller=math.inf),
          dict(r_wheel=0.625)]

@@ -1,19 +1,22 @@
 """Hertz (check point, circular limit, hot-path form) and Kalker's coefficients."""
 
-import math
 
 import numpy as np
 import pytest
 
-from cdso_twin.contact.hertz import (effective_modulus, elliptic_ke, hertz_circular,
-                                     hertz_from_load, hertz_from_penetration)
-from cdso_twin.contact.kalker import (KALKER_G, KALKER_NU025, kalker_coefficients, kalker_lookup,
-                                      kalker_table)
+from cdso_twin.contact.hertz import (
+    effective_modulus,
+    elliptic_ke,
+    hertz_circular,
+    hertz_from_load,
+    hertz_from_penetration,
+)
+from cdso_twin.contact.kalker import KALKER_G, KALKER_NU025, kalker_coefficients, kalker_lookup, kalker_table
 
 E_STAR = effective_modulus(82e9, 0.28)
 
 
-def test_hertz_check_point_of_facts():
+def test_hertz_check_point_of_the_decisions_page():
     # N = 106.7 kN, A = 0.8e-3 1/mm, B = 0.2814e-3 1/mm, G = 82 GPa, nu = 0.28
     h = hertz_from_load(106.7e3, 0.8, 0.2814, E_STAR)
     assert h.a == pytest.approx(6.304e-3, rel=5e-3)
@@ -72,7 +75,7 @@ def test_kalker_table_points_reproduced():
         for k, name in enumerate(("C11", "C22", "C23", "C33")):
             assert c[k] == pytest.approx(KALKER_NU025[name][i], rel=1e-12)
             assert kalker_lookup(kalker_table(0.25), g)[k] == pytest.approx(KALKER_NU025[name][i], rel=1e-12)
-    # spot values printed in facts.md
+    # spot values of docs/decisions.md#kalker
     assert kalker_coefficients(0.5, 0.25) == pytest.approx((3.62, 3.01, 0.929, 1.93))
     assert kalker_coefficients(1 / 0.2, 0.25) == pytest.approx((7.78, 8.14, 6.63, 0.601))
 

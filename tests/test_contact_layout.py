@@ -8,11 +8,24 @@ from cdso_twin.contact.frames import rotation_matrix
 
 
 def test_public_names_still_importable_from_wheel_roller():
-    from cdso_twin.contact.wheel_roller import (D, DAMPING_RAMP, DIAG_NAMES, DIAG_SIZE, I_ESTAR, NCACHE,  # noqa: F401
-                                                NCONT, ND, WheelRollerPair, contact_points,
-                                                contact_points_cached, generalized_forces,
-                                                make_force_user_function, tread_free_play,
-                                                wheel_roller_kernel, wheel_roller_kernel_cached)
+    from cdso_twin.contact.wheel_roller import (  # noqa: F401
+        D,
+        DAMPING_RAMP,
+        DIAG_NAMES,
+        DIAG_SIZE,
+        I_ESTAR,
+        NCACHE,
+        NCONT,
+        ND,
+        WheelRollerPair,
+        contact_points,
+        contact_points_cached,
+        generalized_forces,
+        make_force_user_function,
+        tread_free_play,
+        wheel_roller_kernel,
+        wheel_roller_kernel_cached,
+    )
     assert (ND, NCONT, DIAG_SIZE, NCACHE) == (33, 4, 132, 25)
     assert I_ESTAR == 13 and D["delta"] == 13
 

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from cdso_twin.contact.kalker import kalker_coefficients
-from cdso_twin.contact.polach import (POLACH_SETS, falling_friction, polach_force, polach_forces,
-                                      polach_longitudinal)
+from cdso_twin.contact.polach import POLACH_SETS, falling_friction, polach_force, polach_forces, polach_longitudinal
 
 G = 82e9
 A_SEMI, B_SEMI = 5.5e-3, 7.5e-3      # semi-axes (m), a in the rolling direction

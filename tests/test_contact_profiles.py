@@ -7,16 +7,28 @@ import pytest
 from numpy.testing import assert_allclose
 
 from cdso_twin import MODELS_DIR
-from cdso_twin.contact.profiles import (S1002_SECTIONS, Profile, ProfileError, RailHead60E1,
-                                        cant_curve, gauge_point, rail_60e1, rail_60e1_curve,
-                                        read_profile, read_profile_txt, read_simpack_profile,
-                                        resample, s1002_height, wheel_s1002, write_simpack_profile)
+from cdso_twin.contact.profiles import (
+    S1002_SECTIONS,
+    Profile,
+    ProfileError,
+    RailHead60E1,
+    gauge_point,
+    rail_60e1,
+    rail_60e1_curve,
+    read_profile,
+    read_profile_txt,
+    read_simpack_profile,
+    resample,
+    s1002_height,
+    wheel_s1002,
+    write_simpack_profile,
+)
 
 PROFILES = MODELS_DIR / "profiles"
 
 
 def test_s1002_sections_join_continuously():
-    for name, (a, b) in S1002_SECTIONS.items():
+    for name, (a, _b) in S1002_SECTIONS.items():
         if a <= -70.0:
             continue
         left, right = s1002_height(a - 1e-9), s1002_height(a + 1e-9)

@@ -39,3 +39,19 @@ def test_contact_geometry_bad_profile_file(tmp_path):
     from cdso_twin.contact.profiles import ProfileError
     with pytest.raises(ProfileError, match="worn.txt"):
         _run(["contact-geometry", "--wheel-profile", str(bad), "--output", str(tmp_path / "x")])
+
+
+def test_contact_geometry_takes_its_defaults_from_a_scenario(tmp_path):
+    """One source: without options the geometry is that of the scenario's rig (default the shipped
+    nominal scenario); --scenario with a 1:40 rig equals --laying-angle 40."""
+    from cdso_twin import SCENARIOS_DIR
+    from cdso_twin.cli import main
+    sc = tmp_path / "rig40.toml"
+    sc.write_text((SCENARIOS_DIR / "nominal_braking.toml").read_text()
+                  .replace("[models]", "[rig.contact3d]\nlaying_angle_inv = 40.0\n\n[models]", 1))
+    common = ["contact-geometry", "--shift-min", "-3", "--shift-max", "3", "--shift-step", "1"]
+    assert main([*common, "--scenario", str(sc), "--output", str(tmp_path / "a")]) == 0
+    assert main([*common, "--laying-angle", "40", "--output", str(tmp_path / "b")]) == 0
+    assert main([*common, "--output", str(tmp_path / "c")]) == 0
+    a, b, c = ((tmp_path / f"{x}.csv").read_text() for x in "abc")
+    assert a == b and a != c

@@ -5,8 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from cdso_twin.controller import ControllerParams, RollerControllers, discontinuous_characteristic, motor_torque_limit
-from cdso_twin.estimator import EstimatorParams, RigSensors, SensorParams, TorqueEstimator
+from cdso_twin.controller import ControllerParams, RollerControllers, discontinuous_characteristic
+from cdso_twin.estimator import EstimatorParams, RigSensors, TorqueEstimator
+from cdso_twin.rig import SensorParams, motor_torque_limit
 
 J_w, J, R, r = 160.0, 905.0, 0.725, 0.445
 

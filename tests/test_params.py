@@ -8,7 +8,7 @@ import pytest
 
 from cdso_twin import MODELS_DIR, SCENARIOS_DIR
 from cdso_twin.params import ParameterError, apply_overrides, load, read_toml
-from cdso_twin.rig_reduced import RigParams
+from cdso_twin.rig import RigParams
 from cdso_twin.scenario import MODEL_KINDS, load_scenario
 from cdso_twin.vehicle import VehicleParams
 

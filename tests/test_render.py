@@ -1,6 +1,5 @@
 """Offscreen pictures of the 3D rig (software raytracer: no display needed)."""
 
-import numpy as np
 from matplotlib.image import imread
 
 from cdso_twin import SCENARIOS_DIR

@@ -51,7 +51,7 @@ def test_source_checkout_reads_the_top_level_folders():
 
 
 #: the modules that look up parameter sets, profiles and scenarios
-LOOKUP_MODULES = ("resources.py", "scenario.py", "rig_reduced.py", "rig3d.py", "study.py", "cli.py")
+LOOKUP_MODULES = ("resources.py", "scenario.py", "rig.py", "rig_reduced.py", "rig3d.py", "study.py", "cli.py")
 
 
 @pytest.mark.parametrize("module", LOOKUP_MODULES)
@@ -135,7 +135,7 @@ def test_a_profile_beside_the_parameter_set_comes_first(scenario):
     rig.write_text(rig.read_text().replace("profiles/wheel.txt", "profiles/wheel_measured_example.txt"))
     sc = load_scenario(scenario, ["models.rig='myrig'"])
     assert sc.rig.contact3d.wheel_profile == "profiles/wheel_measured_example.txt"
-    from cdso_twin.rig_reduced import load_profile_ref
+    from cdso_twin.rig import load_profile_ref
     assert load_profile_ref(sc.rig.contact3d.wheel_profile, "wheel").y.size > 10
 
 

@@ -162,7 +162,7 @@ def test_newton_tolerance_of_the_3d_plant():
         pl.solver = SolverSettings(newton_relative_tolerance=rel)
         pl.hold_speed(np.full(4, -19000.0))
 
-        def tick(t):
+        def tick(t, pl=pl):
             if 0.05 < t < 0.1:
                 pl.T_motor[:] = -12000.0
             return True
@@ -175,8 +175,9 @@ def test_newton_tolerance_of_the_3d_plant():
 
 
 def test_axle_yaw_signal():
-    from cdso_twin.rig3d import _axle_yaw
     from scipy.spatial.transform import Rotation
+
+    from cdso_twin.rig3d import _axle_yaw
     q = np.zeros(24)
     for w, (yaw, spin) in enumerate(((1e-3, 0.0), (1e-3, 3.0), (-2e-3, 5.5), (0.0, 1.0))):
         q[6 * w + 3:6 * w + 6] = Rotation.from_euler("ZXY", [yaw, 1e-4, spin]).as_rotvec()
@@ -275,7 +276,7 @@ def test_wheels_pressed_onto_the_flange_root():
     assert -0.3 * W < Fy[:, left].min() < -0.1 * W             # the roller pushes the flange back
     assert np.max(np.abs(Fy) / N) < 0.3                         # Y/Q far below Nadal's limit
     assert 5.9e-3 < s["y_disp"].min() and s["y_disp"].max() < 6.4e-3
-    from cdso_twin.contact.wheel_roller import NCONT, ND, D
+    from cdso_twin.contact.wheel_roller import D, NCONT, ND
     d = loop.plant.diag
     for i in (0, 2, 4, 6):
         ang = [math.degrees(d[i, k * ND + D["contact_angle"]]) for k in range(NCONT) if d[i, k * ND] > 0]
@@ -292,3 +293,24 @@ def test_wheels_pressed_onto_the_gauge_corner():
     loop, res = _flange_run("test.y_disp_m=0.01", "vehicle_3d.k_sy_N_m=1e8", "vehicle_3d.k_py_N_m=5e7")
     assert "diverged" not in res.error, res.error
     assert res.signals["flange"].max() == 1.0
+
+
+def test_e464_geometry_comes_from_its_sets():
+    """The dimensions that were numbers in the code are keys of models/e464_3d.toml now, with the
+    E464's values unchanged (issue 9): links at the carbody ends +-15.75 m / 2, 1 m traction rods,
+    1.5 m anti-yaw dampers, a Bo'Bo' with the wheelsets at the 2D set's pivots and wheelbase."""
+    v3 = SC.vehicle_3d
+    assert (v3.carbody_length_m, v3.traction_rod_length_m, v3.antiyaw_damper_length_m) == (15.75, 1.0, 1.5)
+    assert (v3.n_bogies, v3.n_wheelsets_per_bogie) == (2, 2)
+    pl = _plant(0.0, dt=1e-3)
+    np.testing.assert_array_equal(pl._link_geom[:, 3], [7.875, -7.875])
+    np.testing.assert_allclose(pl.x_ws, [5.095, 2.445, -2.445, -5.095], rtol=1e-15)
+    lengths = {}
+    for i in range(pl.mbs.systemData.NumberOfObjects()):
+        o = pl.mbs.GetObject(i)
+        if o["objectType"] == "ConnectorSpringDamper" and o["stiffness"] == SC.vehicle.k_tr_N_m:
+            lengths.setdefault("rod", []).append(o["referenceLength"])
+        elif o["objectType"] == "ConnectorSpringDamper" and o["damping"] == v3.c_antiyaw_Ns_m:
+            lengths.setdefault("antiyaw", []).append(o["referenceLength"])
+    np.testing.assert_allclose(lengths["rod"], [1.0, 1.0], rtol=1e-12)
+    np.testing.assert_allclose(lengths["antiyaw"], [1.5] * 4, rtol=1e-12)

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from cdso_twin.rig_reduced import ReducedRigPlant, RigParams
+from cdso_twin.rig import RigParams
+from cdso_twin.rig_reduced import ReducedRigPlant
 from cdso_twin.solver import SolverSettings
 from cdso_twin.vehicle import G_ACC, VehicleParams
 

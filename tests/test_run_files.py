@@ -16,9 +16,21 @@ import pytest
 from cdso_twin import MODELS_DIR, REPO_ROOT, SCENARIOS_DIR
 from cdso_twin.cli import main
 from cdso_twin.hil import SIGNALS, HILLoop
-from cdso_twin.output import (CHUNK_ROWS, FLAGS, LINK_FORCE_LABELS, PROVENANCE_KEYS, ROLLER_LABELS, git_info,
-                              read_run, run_to_xarray, strip_paths, summary_fields, summary_to_xarray, to_xarray,
-                              write_run)
+from cdso_twin.output import (
+    CHUNK_ROWS,
+    FLAGS,
+    LINK_FORCE_LABELS,
+    PROVENANCE_KEYS,
+    ROLLER_LABELS,
+    git_info,
+    read_run,
+    run_to_xarray,
+    strip_paths,
+    summary_fields,
+    summary_to_xarray,
+    to_xarray,
+    write_run,
+)
 from cdso_twin.rig3d import SIGNALS_3D
 from cdso_twin.safety import EVENT_DTYPE
 from cdso_twin.scenario import load_scenario
@@ -251,7 +263,8 @@ def test_error_messages_lose_their_paths(runs, tmp_path):
                               error=f"cannot read {REPO_ROOT}/models/x.toml (see /home/u/log.txt): 2 rad/s")
     path = write_run(tmp_path / "failed.h5", res)
     assert read_run(path)["attrs"]["error"] == "cannot read x.toml (see log.txt): 2 rad/s"
-    assert strip_paths("omega 3 rad/s, 10 km/h, ratio 1/2, |e_c| / |C|") == "omega 3 rad/s, 10 km/h, ratio 1/2, |e_c| / |C|"
+    not_paths = "omega 3 rad/s, 10 km/h, ratio 1/2, |e_c| / |C|"
+    assert strip_paths(not_paths) == not_paths
 
 
 @pytest.mark.parametrize("plant", PLANTS)

@@ -1,7 +1,6 @@
 """Studies (issue 5): validation before running, atomic case files, resume after SIGKILL,
 failed cases recorded, reproducibility, and the same results through a real Dask cluster."""
 
-import json
 import os
 import signal
 import subprocess
@@ -15,7 +14,6 @@ import pytest
 
 from cdso_twin import SCENARIOS_DIR
 from cdso_twin.cli import main
-from cdso_twin.params import ParameterError
 from cdso_twin.study import load_study, read_index, run_study
 
 NOMINAL = (SCENARIOS_DIR / "nominal_braking.toml").as_posix()
@@ -95,11 +93,13 @@ BAD = [
     ('[[case]]\nid = "a"\n[[case]]\nid = "a"\n', "duplicate case id 'a'"),
     ('[[case]]\nid = "a/b"\n', "not usable as a file name"),
     ('[grid]\n"controller.k_Nm" = 1.0\n', "must be a non-empty list"),
-    ('[monte_carlo]\nn = -3\nuniform = { "controller.k_Nm" = [1.0, 2.0] }\n', "'monte_carlo.n': must be a positive integer"),
+    ('[monte_carlo]\nn = -3\nuniform = { "controller.k_Nm" = [1.0, 2.0] }\n',
+     "'monte_carlo.n': must be a positive integer"),
     ('[monte_carlo]\nn = 3\nuniform = { "controller.k_Nm" = [2.0, 1.0] }\n', "needs low < high"),
     ('case_wall_time_limit_s = 0.0\n[[case]]\nid = "a"\n', "must be > 0"),
     ('plant = "4d"\n[[case]]\nid = "a"\n', "must be one of"),
-    ('[[case]]\nid = "a"\nset = { "test.speed_kmh" = 80.0, "test.stop_speed_kmh" = 90.0 }\n', "must be below test.speed_kmh"),
+    ('[[case]]\nid = "a"\nset = { "test.speed_kmh" = 80.0, "test.stop_speed_kmh" = 90.0 }\n',
+     "must be below test.speed_kmh"),
     ("[[case]\n", "not valid TOML"),
     ('[[case]]\nid = "a"\nset = { "rig.contact3d.wheel_profile" = "profiles/no_such_wheel.txt" }\n',
      "'rig.contact3d.wheel_profile'"),
@@ -121,7 +121,8 @@ def test_missing_base_scenario(tmp_path, capsys):
     p = write_study(tmp_path, 'name = "bad"\nscenario = "no_such.toml"\n[[case]]\nid = "a"\n')
     assert main(["check", str(p)]) == 2
     err = capsys.readouterr().err
-    assert f"{p}, line 2: 'scenario': base scenario 'no_such.toml' not found ({(tmp_path / 'no_such.toml').resolve()})" in err
+    missing = (tmp_path / "no_such.toml").resolve()
+    assert f"{p}, line 2: 'scenario': base scenario 'no_such.toml' not found ({missing})" in err
 
 
 def _records(index):
@@ -222,7 +223,13 @@ set = {{ "test.speed_kmh" = 10.0 }}
 [[case]]
 id = "unstable"
 note = "deliberately unstable: huge gain on a 50x stronger, 10x faster drive"
-set = {{ "test.speed_kmh" = 20.0, "controller.k_Nm" = 5.0e5, "controller.sigma_s_rad" = 1000.0, "controller.delta_rad_s" = 0.0, "rig.T_nom_Nm" = 2.0e6, "rig.drive_bandwidth_hz" = 2000.0 }}
+[case.set]
+"test.speed_kmh" = 20.0
+"controller.k_Nm" = 5.0e5
+"controller.sigma_s_rad" = 1000.0
+"controller.delta_rad_s" = 0.0
+"rig.T_nom_Nm" = 2.0e6
+"rig.drive_bandwidth_hz" = 2000.0
 '''
     out = tmp_path / "out"
     assert main(["study", str(write_study(tmp_path, text)), "--out", str(out), "--workers", "2",

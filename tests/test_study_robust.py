@@ -19,19 +19,26 @@ from pathlib import Path
 import h5py
 import pytest
 
-from cdso_twin import SCENARIOS_DIR
-from cdso_twin import study as study_mod
+from cdso_twin import SCENARIOS_DIR, study as study_mod
 from cdso_twin.cli import main
 from cdso_twin.params import ParameterError
-from cdso_twin.study import (format_index_summary, load_study, read_index, run_case, run_study,
-                             summarize_index, watchdog_grace_s)
+from cdso_twin.study import (
+    format_index_summary,
+    load_study,
+    read_index,
+    run_case,
+    run_study,
+    summarize_index,
+    watchdog_grace_s,
+)
 
 NOMINAL = (SCENARIOS_DIR / "nominal_braking.toml").as_posix()
 
 
 def study_text(cases: dict[str, dict], name: str = "robust", limit: float = 300.0, extra: str = "") -> str:
     """A study of the reduced plant; ``cases``: id -> set table (every case at 10 km/h unless set)."""
-    out = [f'name = "{name}"', f'scenario = "{NOMINAL}"', 'plant = "reduced"', f"case_wall_time_limit_s = {limit}", extra]
+    out = [f'name = "{name}"', f'scenario = "{NOMINAL}"', 'plant = "reduced"', f"case_wall_time_limit_s = {limit}",
+           extra]
     for cid, sets in cases.items():
         sets = {"test.speed_kmh": 10.0, **sets}
         out += ["[[case]]", f'id = "{cid}"',
@@ -477,3 +484,19 @@ def test_resume_reruns_a_case_whose_file_disagrees_with_its_record(tmp_path):
     seen = []
     run_study(study, out, workers=1, resume=True, progress=False, on_case=lambda r: seen.append(r["id"]))
     assert seen == ["nominal"]
+
+
+def test_an_edited_profile_file_changes_the_3d_inputs_hash(tmp_path):
+    """Resume must re-run 3D cases whose measured profile changed, although its name did not."""
+    import shutil
+
+    from cdso_twin.resources import find_profile
+    from cdso_twin.scenario import load_scenario
+    from cdso_twin.study import scenario_inputs_sha256
+    prof = tmp_path / "worn.txt"
+    shutil.copy(find_profile("profiles/S1002.txt")[0], prof)
+    sc = load_scenario(NOMINAL, [f'rig.contact3d.wheel_profile="{prof}"'])
+    h3, hr = scenario_inputs_sha256(sc, "3d"), scenario_inputs_sha256(sc, "reduced")
+    prof.write_text(prof.read_text() + "\n# re-measured\n")
+    assert scenario_inputs_sha256(sc, "3d") != h3                 # same name, other content
+    assert scenario_inputs_sha256(sc, "reduced") == hr            # the reduced plant has no profiles

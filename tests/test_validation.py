@@ -12,10 +12,16 @@ from cdso_twin import SCENARIOS_DIR
 from cdso_twin.adhesion import AdhesionParams
 from cdso_twin.cli import main
 from cdso_twin.params import ParameterError, Validated, from_mapping, load, read_toml
-from cdso_twin.rig_reduced import RigParams
+from cdso_twin.rig import RigParams
 from cdso_twin.safety import MonitorLimits, SafetyParams
-from cdso_twin.scenario import (MODEL_KINDS, ScenarioSpec, ideal_braking_time, ignored_keys, load_scenario,
-                                load_scenario_data, scenario_notices)
+from cdso_twin.scenario import (
+    MODEL_KINDS,
+    ideal_braking_time,
+    ignored_keys,
+    load_scenario,
+    load_scenario_data,
+    scenario_notices,
+)
 from cdso_twin.validity import Thresholds, ValidityParams
 from cdso_twin.vehicle import G_ACC, VehicleParams
 
@@ -23,7 +29,7 @@ NOMINAL = SCENARIOS_DIR / "nominal_braking.toml"
 SC = load_scenario(NOMINAL)
 
 #: modules whose parameter dataclasses must validate on construction
-MODULES = ("adhesion", "controller", "estimator", "vehicle", "wsp", "rig_reduced", "vehicle3d", "solver",
+MODULES = ("adhesion", "patch", "controller", "estimator", "vehicle", "wsp", "rig", "vehicle3d", "solver",
            "validity", "safety", "scenario")
 
 
@@ -145,7 +151,7 @@ def test_direct_construction_is_checked_like_the_file():
     with pytest.raises(ParameterError, match="'mu_c': must be finite"):
         AdhesionParams(mu_c=math.nan)
     with pytest.raises(ParameterError, match="'k_S': Polach requires k_S <= k_A"):
-        AdhesionParams(k_S=0.5, k_A=0.3)                    # the class's own _check runs too
+        dataclasses.replace(SC.adhesion.patch, k_S=0.5, k_A=0.3)      # the class's own _check runs too
     with pytest.raises(ParameterError, match="'invalid': must not be below degraded"):
         Thresholds(0.1, 0.05)
     with pytest.raises(ParameterError, match="'encoder_bits': must be >= 8"):
@@ -164,8 +170,8 @@ def test_from_mapping_names_the_file_and_the_dotted_key():
         from_mapping(VehicleParams, {"m_w_kg": -5.0}, "models/e464.toml", prefix="vehicle")
     assert str(exc.value) == "models/e464.toml: 'vehicle.m_w_kg': must be > 0.0, got -5.0"
     with pytest.raises(ParameterError) as exc:                 # the class's _check, through from_mapping
-        from_mapping(AdhesionParams, {"k_A": 0.3, "k_S": 0.5}, "s.toml", prefix="adhesion")
-    assert str(exc.value) == "s.toml: 'adhesion.k_S': Polach requires k_S <= k_A, got k_S=0.5 > k_A=0.3"
+        from_mapping(AdhesionParams, {"patch": {"k_A": 0.3, "k_S": 0.5}}, "s.toml", prefix="adhesion")
+    assert str(exc.value) == "s.toml: 'adhesion.patch.k_S': Polach requires k_S <= k_A, got k_S=0.5 > k_A=0.3"
     with pytest.raises(ParameterError) as exc:                 # a nested section's _check
         from_mapping(ValidityParams, {"speed_tracking": {"degraded": 0.1, "invalid": 0.05}}, "v.toml", "validity")
     assert str(exc.value) == "v.toml: 'validity.speed_tracking.invalid': must not be below degraded (0.1)"

@@ -1,7 +1,6 @@
 """HIL validity verdict and rig safety supervisor (issue 8): each criterion and monitor trips
 alone, the heavy-roller run is invalid, injected unsafe scenarios trip their monitor."""
 
-import dataclasses
 import json
 import math
 
@@ -9,8 +8,7 @@ import h5py
 import numpy as np
 import pytest
 
-from cdso_twin import SCENARIOS_DIR
-from cdso_twin import safety as S
+from cdso_twin import SCENARIOS_DIR, safety as S
 from cdso_twin.cli import main
 from cdso_twin.hil import HILLoop
 from cdso_twin.output import read_run, write_run
@@ -256,8 +254,8 @@ def test_supervisor_can_be_disabled():
 
 def test_3d_kernel_flange_and_derailment_monitors():
     """The 3D monitors on a synthetic contact state: wheel 2L on its flange at 70 deg."""
-    from cdso_twin.rig3d import _SUP_IDX, NRES, R_FY, R_NC
     from cdso_twin.contact.wheel_roller import D, DIAG_SIZE, ND
+    from cdso_twin.rig3d import _SUP_IDX, NRES, R_FY, R_NC
     p = S.SafetyParams()
     lim = S.limits_array(p, "3d", 2e-4)
     work = np.zeros((S.N_VALUES, S.N_WORK))
@@ -331,3 +329,12 @@ def test_link_force_kernel_equals_exudyn_connectors():
     F_exu = pl.link_forces()
     assert abs(F_exu[0]) > 3e4                                          # the links hold the braked vehicle
     np.testing.assert_allclose(F, F_exu, rtol=1e-9, atol=1e-6)
+
+
+def test_an_undersized_axial_link_trips_its_rating_on_the_3d_plant():
+    """The links hold the whole braking force of the vehicle (8 x ~21 kN = 170 kN, ~90 kN a link):
+    a link rated 80 kN is overloaded as the brake acts, and the rig stops."""
+    res = _run("3d", ["rig.links.rating_N=8.0e4", "test.max_time_s=2.0"])
+    assert res.status == "tripped" and _trips(res) == {"axial_link_force"}, (res.status, res.error)
+    trip = [e for e in res.events if e["level"] == b"trip"][0]
+    assert trip["place"] in (b"front link", b"rear link") and trip["value"] > 1.0

@@ -4,8 +4,14 @@ import numpy as np
 import pytest
 
 from cdso_twin.adhesion import AdhesionParams
-from cdso_twin.vehicle import (G_ACC, VehicleParams, VirtualVehicle, ideal_stopping_distance,
-                               static_equilibrium, wheel_speed_update)
+from cdso_twin.vehicle import (
+    G_ACC,
+    VehicleParams,
+    VirtualVehicle,
+    ideal_stopping_distance,
+    static_equilibrium,
+    wheel_speed_update,
+)
 
 P = VehicleParams()
 V0 = 80 / 3.6

@@ -13,18 +13,43 @@ Public API (see docs/contact.md):
   :func:`make_force_user_function`, :func:`contact_points`, ``DIAG_NAMES``/``DIAG_SIZE``.
 """
 
-from .hertz import (HertzContact, effective_modulus, hertz_circular, hertz_from_load,
-                    hertz_from_penetration)
+from .hertz import HertzContact, effective_modulus, hertz_circular, hertz_from_load, hertz_from_penetration
 from .kalker import kalker_coefficients, kalker_table
-from .polach import (POLACH_SETS, PolachSet, falling_friction, polach_coefficient,
-                     polach_coefficient_derivative, polach_force, polach_forces,
-                     polach_longitudinal)
-from .profiles import (Profile, ProfileError, rail_60e1, read_profile, read_profile_txt,
-                       read_simpack_profile, resample, s1002_height, wheel_s1002,
-                       write_simpack_profile)
-from .wheel_roller import (D as DIAG_INDEX, DIAG_NAMES, DIAG_SIZE, HALF_GAUGE, ND, Y_TAPE,
-                           WheelRollerPair, contact_points, generalized_forces,
-                           make_force_user_function, wheel_roller_kernel)
+from .polach import (
+                    POLACH_SETS,
+                    PolachSet,
+                    falling_friction,
+                    polach_coefficient,
+                    polach_coefficient_derivative,
+                    polach_force,
+                    polach_forces,
+                    polach_longitudinal,
+)
+from .profiles import (
+                    Profile,
+                    ProfileError,
+                    rail_60e1,
+                    read_profile,
+                    read_profile_txt,
+                    read_simpack_profile,
+                    resample,
+                    s1002_height,
+                    wheel_s1002,
+                    write_simpack_profile,
+)
+from .wheel_roller import (
+                    D as DIAG_INDEX,
+                    DIAG_NAMES,
+                    DIAG_SIZE,
+                    HALF_GAUGE,
+                    ND,
+                    Y_TAPE,
+                    WheelRollerPair,
+                    contact_points,
+                    generalized_forces,
+                    make_force_user_function,
+                    wheel_roller_kernel,
+)
 
 __all__ = [
     "HertzContact", "effective_modulus", "hertz_circular", "hertz_from_load", "hertz_from_penetration",

@@ -34,14 +34,14 @@ at the scan.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
 
 from .frames import rotation_matrix
 from .geometry import gap_at, gap_slope_at, refine_minimum, slice_newton, write_contact
-from .layout import (D_GAP, I_RC, I_RH, I_RN, I_RY0, I_SCAN, I_WH, I_WN, I_WY0, I_XC, I_YC, I_ZC,
-                     NCONT, ND)
+from .layout import D_GAP, I_RC, I_RH, I_RN, I_RY0, I_SCAN, I_WH, I_WN, I_WY0, I_XC, I_YC, I_ZC, NCONT, ND
 
 #: Most local minima of the scanned gap refined per wheel (tread, flange root, flange, ...).
 NCAND = 6
@@ -81,7 +81,8 @@ _BIG = 1e30
 #: every array argument is incref'd on entry and decref'd on exit (two atomic operations per array
 #: and call), which made the detection split into steps 3 % slower than the single function it
 #: replaced (bench/bench_contact.py). Without the option: the same numbers, 3 % slower.
-_STEP = dict(cache=True, _nrt=False)
+#: (typed as Any: ``_nrt`` is not among the keywords of numba's njit stubs)
+_STEP: dict[str, Any] = dict(cache=True, _nrt=False)
 
 
 @njit(cache=True)

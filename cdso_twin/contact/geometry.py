@@ -18,10 +18,47 @@ import math
 
 from numba import njit
 
-from .layout import (D_ACTIVE, D_CONTACT_ANGLE, D_CURV_A, D_CURV_B, D_DELTA, D_GAP, D_K_N, D_KR_LAT,
-                     D_KR_ROLL, D_KW_LAT, D_KW_ROLL, D_MU, D_N, D_NX, D_NY, D_NZ, D_ROLLER_RADIUS,
-                     D_ROLLING_RADIUS, D_S_WHEEL, D_THETA, D_U, D_X, D_Y, D_Y_ROLLER, D_Z, I_RC, I_RH,
-                     I_RN, I_RY0, I_SCAN, I_SIGMA, I_WH, I_WN, I_WY0, I_XC, I_YC, I_YTAPE, I_ZC, ND)
+from .layout import (
+    D_ACTIVE,
+    D_CONTACT_ANGLE,
+    D_CURV_A,
+    D_CURV_B,
+    D_DELTA,
+    D_GAP,
+    D_K_N,
+    D_KR_LAT,
+    D_KR_ROLL,
+    D_KW_LAT,
+    D_KW_ROLL,
+    D_MU,
+    D_N,
+    D_NX,
+    D_NY,
+    D_NZ,
+    D_ROLLER_RADIUS,
+    D_ROLLING_RADIUS,
+    D_S_WHEEL,
+    D_THETA,
+    D_U,
+    D_X,
+    D_Y,
+    D_Y_ROLLER,
+    D_Z,
+    I_RC,
+    I_RH,
+    I_RN,
+    I_RY0,
+    I_SCAN,
+    I_SIGMA,
+    I_WH,
+    I_WN,
+    I_WY0,
+    I_XC,
+    I_YC,
+    I_YTAPE,
+    I_ZC,
+    ND,
+)
 from .splines import spline_eval, spline_value
 
 
@@ -68,7 +105,7 @@ def slice_newton(u, th, r, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R
     rh = P[I_RH]
     rn = int(P[I_RN])
     g = 1e30
-    for it in range(4):
+    for _ in range(4):
         s = math.sin(th)
         c = math.cos(th)
         dx_b, dz_b = s, -c            # body direction of the point

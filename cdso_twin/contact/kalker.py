@@ -26,7 +26,7 @@ KALKER_T = np.round(np.arange(1, 20) * 0.1, 10)
 #: The corresponding a/b.
 KALKER_G = np.where(KALKER_T <= 1.0, KALKER_T, 1.0 / (2.0 - KALKER_T))
 
-#: Kalker (1967/1990) table for nu = 0.25 (facts.md section 4), order of KALKER_T.
+#: Kalker (1967/1990) table for nu = 0.25 (docs/decisions.md#kalker), order of KALKER_T.
 KALKER_NU025 = {
     "C11": (3.31, 3.37, 3.44, 3.53, 3.62, 3.72, 3.81, 3.91, 4.01, 4.12,
             4.22, 4.36, 4.54, 4.78, 5.10, 5.57, 6.34, 7.78, 11.7),
@@ -38,8 +38,8 @@ KALKER_NU025 = {
             1.11, 1.04, 0.965, 0.892, 0.819, 0.747, 0.674, 0.601, 0.526),
 }
 #: The nu = 0 and nu = 0.5 columns of the same table (Kalker 1990, as reproduced e.g. in
-#: Iwnicki, Handbook of Railway Vehicle Dynamics, 2006). Not in facts.md: used only to interpolate
-#: in Poisson's ratio (steel: nu = 0.28 lies between 0.25 and 0.5). At nu = 0, C11 = C22.
+#: Iwnicki, Handbook of Railway Vehicle Dynamics, 2006). Not in the table of docs/decisions.md#kalker:
+#: used only to interpolate in Poisson's ratio (steel: nu = 0.28 lies between 0.25 and 0.5). At nu = 0, C11 = C22.
 KALKER_NU000 = {
     "C11": (2.51, 2.59, 2.68, 2.78, 2.88, 2.98, 3.09, 3.19, 3.29, 3.40,
             3.51, 3.65, 3.82, 4.06, 4.37, 4.84, 5.57, 6.96, 10.7),

@@ -33,9 +33,35 @@ from numba import njit
 
 from .detection import contact_points, contact_points_cached
 from .frames import rotation_matrix
-from .layout import (D_CURV_A, D_CURV_B, D_DELTA, D_ETA, D_K_N, D_MU, D_N, D_NX, D_NY, D_NZ, D_P0,
-                     D_PHI, D_SEMI_A, D_SEMI_B, D_T_LAT, D_T_LONG, D_X, D_XI, D_Y, D_Z, DIAG_SIZE,
-                     I_DAMP, I_ESTAR, I_RC, I_XC, I_ZC, ND)
+from .layout import (
+    D_CURV_A,
+    D_CURV_B,
+    D_DELTA,
+    D_ETA,
+    D_K_N,
+    D_MU,
+    D_N,
+    D_NX,
+    D_NY,
+    D_NZ,
+    D_P0,
+    D_PHI,
+    D_SEMI_A,
+    D_SEMI_B,
+    D_T_LAT,
+    D_T_LONG,
+    D_X,
+    D_XI,
+    D_Y,
+    D_Z,
+    DIAG_SIZE,
+    I_DAMP,
+    I_ESTAR,
+    I_RC,
+    I_XC,
+    I_ZC,
+    ND,
+)
 from .normal import normal_force
 from .tangential import contact_frame, creepages, rolling_speed, tangential_forces
 

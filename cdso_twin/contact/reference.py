@@ -19,10 +19,30 @@ from scipy.spatial.transform import Rotation
 
 from .hertz import hertz_from_load
 from .kalker import kalker_coefficients
-from .polach import falling_friction, polach_forces
-from .layout import (I_DAMP, I_ESTAR, I_FA, I_FB, I_G, I_KA, I_KS, I_MU0, I_RC, I_RH, I_RN, I_RY0,
-                     I_VMIN, I_WH, I_WN, I_WY0, I_XC, I_YC, I_ZC, NCONT)
+from .layout import (
+    I_DAMP,
+    I_ESTAR,
+    I_FA,
+    I_FB,
+    I_G,
+    I_KA,
+    I_KS,
+    I_MU0,
+    I_RC,
+    I_RH,
+    I_RN,
+    I_RY0,
+    I_VMIN,
+    I_WH,
+    I_WN,
+    I_WY0,
+    I_XC,
+    I_YC,
+    I_ZC,
+    NCONT,
+)
 from .normal import DAMPING_RAMP
+from .polach import falling_friction, polach_forces
 from .wheel_roller import WheelRollerPair
 
 

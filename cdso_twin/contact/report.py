@@ -11,6 +11,7 @@ import argparse
 import csv
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -100,12 +101,11 @@ def write_csv(rows, path: Path) -> None:
 
 
 def plot(rows, path: Path, title: str) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     y = np.array([r["shift_mm"] for r in rows])
-    fig, ax = plt.subplots(2, 2, figsize=(11, 7.5), constrained_layout=True)
+    fig = Figure(figsize=(11, 7.5), constrained_layout=True)
+    ax = fig.subplots(2, 2)
     ax[0, 0].plot(y, [r["rrd_mm"] for r in rows], "k.-")
     ax[0, 0].set(xlabel="lateral shift (mm)", ylabel="r_L - r_R (mm)", title="rolling-radius difference")
     ax[0, 1].plot(y, [r["gamma_left_deg"] for r in rows], ".-", label="left")
@@ -124,7 +124,6 @@ def plot(rows, path: Path, title: str) -> None:
     fig.suptitle(title)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -134,17 +133,26 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="wheel-roller / wheel-rail contact geometry over lateral shift (CSV + PNG)",
         description="Rigid-contact geometry of a wheelset on its rollers (or on straight rails) "
                     "for lateral shifts: contact positions, rolling-radius difference, contact angles.")
-    p.add_argument("--laying-angle", type=float, default=20.0, metavar="N",
-                   help="laying angle 1:N of the roller/rail profile (20, 40; 0 = upright; else 5..1000), default 20")
-    p.add_argument("--roller-radius", type=float, default=0.725, help="roller radius (m, 0.1..10), default 0.725")
+    p.add_argument("--scenario", type=Path, default=None,
+                   help="take the rig's laying angle, roller radius, wheel radius and wheel profile from this "
+                        "scenario's parameter sets (default: the shipped nominal_braking scenario); the "
+                        "options below override them")
+    p.add_argument("--laying-angle", type=float, default=None, metavar="N",
+                   help="laying angle 1:N of the roller/rail profile (20, 40; 0 = upright; else 5..1000); "
+                        "default: rig.contact3d.laying_angle_inv")
+    p.add_argument("--roller-radius", type=float, default=None,
+                   help="roller radius (m, 0.1..10); default: rig.r_r_m")
     p.add_argument("--rail", action="store_true", help="straight rail (infinite counter-body radius)")
-    p.add_argument("--wheel-radius", type=float, default=0.445,
-                   help="nominal wheel rolling radius (m, 0.1..5), default 0.445 (0.625: E464 wheel)")
+    p.add_argument("--wheel-radius", type=float, default=None,
+                   help="nominal wheel rolling radius (m, 0.1..5); default: vehicle.r_w_m")
     p.add_argument("--wheel-profile", type=Path, default=None,
-                   help="measured wheel profile (.prw or two-column y z in mm); default S1002")
-    p.add_argument("--shift-min", type=float, default=-10.0, help="smallest lateral shift (mm, within +-30), default -10")
+                   help="measured wheel profile (.prw or two-column y z in mm); "
+                        "default: rig.contact3d.wheel_profile")
+    p.add_argument("--shift-min", type=float, default=-10.0,
+                   help="smallest lateral shift (mm, within +-30), default -10")
     p.add_argument("--shift-max", type=float, default=10.0, help="largest lateral shift (mm, within +-30), default 10")
-    p.add_argument("--shift-step", type=float, default=0.25, help="shift step (mm, > 0; at most 100001 shifts), default 0.25")
+    p.add_argument("--shift-step", type=float, default=0.25,
+                   help="shift step (mm, > 0; at most 100001 shifts), default 0.25")
     p.add_argument("--yaw", type=float, default=0.0, help="yaw angle of the wheelset (mrad, within +-100), default 0")
     p.add_argument("--output", type=Path, default=Path("results/contact_geometry"),
                    help="output path without suffix (writes .csv and .png), default results/contact_geometry")
@@ -153,7 +161,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 #: admissible ranges of the numeric options (beyond them the geometry is not a wheel on a roller/rail)
-LIMITS = {
+LIMITS: dict[str, Any] = {
     "wheel_radius": (0.1, 5.0),        # m
     "roller_radius": (0.1, 10.0),      # m
     "shift": 30.0,                     # mm: |lateral shift| (beyond flange contact the wheelset derails)
@@ -162,10 +170,33 @@ LIMITS = {
 }
 
 
+def apply_scenario_defaults(args) -> None:
+    """Fill the options left unset from the scenario's parameter sets (``--scenario``, default the
+    shipped nominal braking test), so that the contact geometry has one source: the TOML sets."""
+    from ..resources import real_path, scenarios_dir
+    from ..rig import load_profile_ref
+    from ..scenario import load_scenario
+
+    path = args.scenario if args.scenario is not None else real_path(scenarios_dir() / "nominal_braking.toml")
+    sc = load_scenario(path)
+    if args.laying_angle is None:
+        args.laying_angle = sc.rig.contact3d.laying_angle_inv
+    if args.roller_radius is None:
+        args.roller_radius = sc.rig.r_r_m
+    if args.wheel_radius is None:
+        args.wheel_radius = sc.vehicle.r_w_m
+    args.wheel_profile_obj = None
+    if args.wheel_profile is None:
+        args.wheel_profile_obj = load_profile_ref(sc.rig.contact3d.wheel_profile, "wheel")   # None: S1002
+
+
 def check_args(args) -> int:
     """Refuse impossible numeric options (a ParameterError naming the option); returns the number
     of shifts. Nothing is computed or written before this."""
     from ..params import ParameterError
+
+    if args.laying_angle is None or args.roller_radius is None or args.wheel_radius is None:
+        apply_scenario_defaults(args)
 
     def finite(name, value):
         if not math.isfinite(value):
@@ -214,7 +245,7 @@ def run(args) -> int:
     check_output_file(png_path, (".png",), key="--output")
     alpha = 0.0 if args.laying_angle == 0 else 1.0 / args.laying_angle
     rr = math.inf if args.rail else args.roller_radius
-    wp = None
+    wp = getattr(args, "wheel_profile_obj", None)
     if args.wheel_profile is not None:
         wp = read_profile(args.wheel_profile, kind="wheel")
         if wp.kind != "wheel":

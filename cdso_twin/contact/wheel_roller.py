@@ -30,15 +30,55 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .detection import (CACHE_CALLS, CACHE_DPOS, CACHE_DROT, CACHE_DU, CACHE_MARGIN, CACHE_MAX_SLOPE,
-                        NCACHE, NCAND, contact_points, contact_points_cached, detect_contacts)
+from .detection import (
+    CACHE_CALLS,
+    CACHE_DPOS,
+    CACHE_DROT,
+    CACHE_DU,
+    CACHE_MARGIN,
+    CACHE_MAX_SLOPE,
+    NCACHE,
+    NCAND,
+    contact_points,
+    contact_points_cached,
+    detect_contacts,
+)
 from .frames import rotation_matrix
 from .hertz import effective_modulus
 from .kalker import kalker_table
 from .kernel import NQ, generalized_forces, wheel_roller_kernel, wheel_roller_kernel_cached
-from .layout import (D, D_GAP, DIAG_NAMES, DIAG_SIZE, I_DAMP, I_ESTAR, I_FA, I_FB, I_G, I_KA, I_KS,
-                     I_MARGIN, I_MU0, I_RC, I_RH, I_RN, I_RY0, I_SCAN, I_SIGMA, I_VMIN, I_WH, I_WN,
-                     I_WY0, I_XC, I_YC, I_YTAPE, I_ZC, N_PARAMS, NCONT, ND)
+from .layout import (
+    D,
+    D_GAP,
+    DIAG_NAMES,
+    DIAG_SIZE,
+    I_DAMP,
+    I_ESTAR,
+    I_FA,
+    I_FB,
+    I_G,
+    I_KA,
+    I_KS,
+    I_MARGIN,
+    I_MU0,
+    I_RC,
+    I_RH,
+    I_RN,
+    I_RY0,
+    I_SCAN,
+    I_SIGMA,
+    I_VMIN,
+    I_WH,
+    I_WN,
+    I_WY0,
+    I_XC,
+    I_YC,
+    I_YTAPE,
+    I_ZC,
+    N_PARAMS,
+    NCONT,
+    ND,
+)
 from .normal import DAMPING_RAMP
 from .polach import POLACH_SETS, PolachSet
 from .profiles import Profile, ProfileError, rail_60e1, wheel_s1002

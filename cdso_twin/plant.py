@@ -1,0 +1,158 @@
+"""The plant interface of the HIL core and the registry of plants (the models of the roller rig).
+
+The HIL loop (:mod:`cdso_twin.hil`) drives any object with the interface :class:`Plant`; which
+one it builds is a name (``--plant``, ``cdso_twin.run(plant=...)``, a study's ``plant``) looked up
+in :data:`REGISTRY`. The names are the constants :data:`PLANT_3D` and :data:`PLANT_REDUCED`;
+everything that lists plants (the CLI's choices, a study's ``plant`` key, the solver's default
+Newton settings, the monitors a plant feeds, the parameters only some plants model) reads them
+from the registry, so a new plant is one :class:`PlantEntry` added to :data:`REGISTRY`
+(docs/architecture.md, "How to add a plant").
+
+This module imports nothing heavy: a factory imports its plant's module when it builds one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from .scenario import Scenario
+
+#: the 3D multibody plant (cdso_twin.rig3d): the E464 in 3D on the rollers, load-cell supports, links
+PLANT_3D = "3d"
+#: the reduced plant (cdso_twin.rig_reduced): rotational dynamics of 8 rollers and 4 wheelsets only
+PLANT_REDUCED = "reduced"
+
+
+class Plant(Protocol):
+    """What the HIL core needs from a plant (a model of the roller rig with the vehicle on it).
+
+    Output arrays (refreshed by :meth:`measure`; the HIL core reads them, never writes them):
+    ``theta_r`` (8,) roller angles (rad, what the encoders see), ``omega_r`` (8,) roller speeds
+    (rad/s), ``omega_w`` (4,) wheelset speeds (rad/s, what the WSP sees), ``T_c`` (8,) and ``N_c``
+    (8,) the wheel-roller contact forces (N; T_c positive when it brakes the wheel), ``T_lc`` and
+    ``N_lc`` (8,) the forces the load cells read (N, before noise), ``T_motor`` (8,) the motor
+    torques after the drive (N m), ``C_s`` (4,) the brake torque commands held over the period and
+    ``C_applied`` (4,) the brake torques acting on the wheelsets (N m; friction: zero at rest).
+    Roller i carries the wheel on side i % 2 (0 left) of wheelset i // 2.
+    """
+
+    #: the plant's name in :data:`REGISTRY`
+    kind: str
+    #: the plant's own recorded signals beyond the HIL core's: name -> (unit, columns, description)
+    signals: dict[str, tuple[str, int, str]]
+    #: static wheel load (N), the reference of the wheel-unloading monitor
+    static_wheel_load: float
+
+    theta_r: np.ndarray
+    omega_r: np.ndarray
+    omega_w: np.ndarray
+    T_c: np.ndarray
+    N_c: np.ndarray
+    T_lc: np.ndarray
+    N_lc: np.ndarray
+    T_motor: np.ndarray
+    C_s: np.ndarray
+    C_applied: np.ndarray
+
+    def measure(self) -> None:
+        """Refresh the output arrays from the current state (the sample of this HIL tick)."""
+
+    def hold_speed(self, C_s: np.ndarray) -> np.ndarray:
+        """Pre-test state: brakes applied at C_s (4,) N m, the motors balancing them at the test
+        speed; returns the motor torques (8,) N m that do."""
+
+    def settle(self, duration: float) -> None:
+        """Integrate ``duration`` s without the HIL (inputs held) and restart the clock at t = 0
+        (a plant with nothing to settle does nothing)."""
+
+    def actuate(self, u: np.ndarray, C_s: np.ndarray) -> None:
+        """Drive commands u (8,) N m and brake torques C_s (4,) N m for the next HIL period (the
+        drive model :func:`cdso_twin.rig.drive_step` turns u into ``T_motor``)."""
+
+    def run(self, tick: Callable[[float], bool], t_end: float) -> None:
+        """Integrate to t_end (s), calling ``tick(t)`` once per HIL period at its start (False
+        stops); a solver failure the tick did not ask for raises RuntimeError."""
+
+    def record(self, ch: Callable[[str], np.ndarray], r: int) -> None:
+        """Fill row r of the plant's own :attr:`signals` (``ch(name)`` gives the current chunk)."""
+
+    def supervise(self, work: np.ndarray, lim: np.ndarray, consts: np.ndarray, dt: float) -> int:
+        """One tick of the rig safety supervisor on the current outputs (cdso_twin.safety): fills
+        the values of the monitors this plant feeds; returns the check's code (0 nothing new,
+        1 a new warn, 2 a new trip)."""
+
+
+@dataclass(frozen=True)
+class PlantEntry:
+    """One plant of the registry."""
+
+    #: the name (``--plant``)
+    name: str
+    #: one line for the CLI's help and the docs
+    description: str
+    #: builds the plant of a scenario (imports its module)
+    factory: Callable[[Scenario], Plant]
+    #: default Newton settings of its Exudyn solve: (relative tolerance, absolute tolerance,
+    #: modified-Newton contractivity), unless the scenario's [solver] sets them
+    newton: tuple[float, float, float]
+    #: models the vehicle's bodies on the rig (suspensions, axial links, roller supports, contact
+    #: geometry): the parameters marked for :data:`MULTIBODY_PLANTS` and the 3D-only monitors
+    multibody: bool
+
+
+def _build_3d(sc: Scenario) -> Plant:
+    from .rig3d import Rig3DPlant
+    t = sc.spec.test
+    return Rig3DPlant(sc.rig, sc.vehicle, sc.vehicle_3d, sc.dt, t.speed_kmh / 3.6, sc.solver,
+                      x_disp=t.x_disp_m, y_disp=t.y_disp_m, z_disp=t.z_disp_m)
+
+
+def _build_reduced(sc: Scenario) -> Plant:
+    from .rig_reduced import ReducedRigPlant
+    return ReducedRigPlant(sc.rig, sc.vehicle, sc.dt, sc.spec.test.speed_kmh / 3.6, sc.solver)
+
+
+#: the plants behind ``--plant``, in the order the CLI lists them. Newton defaults
+#: (docs/validation.md, "Numerical methods"): the reduced plant is cheap and solved tightly with Exudyn's default
+#: contractivity 0.5. On the 3D plant each residual costs ~40-55 us (8 contacts); with
+#: contractivity 0.1 the Jacobian is refreshed as soon as an iteration reduces the error by less
+#: than 10x (once the creep has built up, at brake releases), which halves the iterations at 1e-4.
+#: Against a 1e-8 solve (brake held, a motor-torque step, 0.3 s): 3.6e-5 rad/s and 0.05 N, against
+#: 3.3e-3 rad/s and 5.5 N at 1e-2 (tests/test_rig3d.py::test_newton_tolerance_of_the_3d_plant);
+#: the time-step error in that transient is ~6e-4 rad/s.
+REGISTRY: dict[str, PlantEntry] = {
+    PLANT_3D: PlantEntry(PLANT_3D, "Exudyn multibody rig and E464", _build_3d,
+                         newton=(1e-4, 1e-6, 0.1), multibody=True),
+    PLANT_REDUCED: PlantEntry(PLANT_REDUCED, "rotational dynamics only", _build_reduced,
+                              newton=(1e-8, 1e-6, 0.5), multibody=False),
+}
+
+#: the plant names, in registry order
+PLANTS: tuple[str, ...] = tuple(REGISTRY)
+#: the plant of ``cdso-twin run``, ``cdso_twin.run``, ``HILLoop`` and study files when none is named
+DEFAULT_PLANT = PLANT_3D
+#: the plants that model the vehicle's bodies on the rig: the ``plants=`` of the parameters and the
+#: plant list of the monitors only such a plant has (links, supports, lateral position, flange)
+MULTIBODY_PLANTS: tuple[str, ...] = tuple(n for n, e in REGISTRY.items() if e.multibody)
+
+
+def plant_entry(name: str) -> PlantEntry:
+    """The registry entry of a plant name; ValueError naming the available plants if unknown."""
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise ValueError(f"unknown plant '{name}' (available: {', '.join(PLANTS)})") from None
+
+
+def make_plant(sc: Scenario, kind: str = DEFAULT_PLANT) -> Plant:
+    """Build the plant ``kind`` (a name of :data:`REGISTRY`) for the scenario ``sc``."""
+    return plant_entry(kind).factory(sc)
+
+
+__all__ = ["Plant", "PlantEntry", "REGISTRY", "PLANTS", "DEFAULT_PLANT", "MULTIBODY_PLANTS", "PLANT_3D",
+           "PLANT_REDUCED", "plant_entry", "make_plant"]
