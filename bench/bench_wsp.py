@@ -13,7 +13,8 @@ import time
 
 import numpy as np
 
-from cdso_twin.wsp import WSP, WSPParams
+from cdso_twin import SCENARIOS_DIR, load_scenario
+from cdso_twin.wsp import WSP
 
 
 def main() -> None:
@@ -31,7 +32,8 @@ def main() -> None:
     omega = np.ascontiguousarray(omega)
     C = np.full(4, -10.0e3)
 
-    wsp = WSP(WSPParams(), r_w, dt)
+    p = load_scenario(SCENARIOS_DIR / "nominal_braking.toml").wsp     # the shipped WSP set
+    wsp = WSP(p, r_w, dt)
     wsp.reset(omega[0], C)
     for k in range(1000):                                # warm-up (JIT compilation, caches)
         wsp.update(C, omega[k])

@@ -45,7 +45,7 @@ Adding a law (docs/architecture.md, "How to add an adhesion law"): an id and an 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -83,24 +83,19 @@ A_VMIN, A_FMAX, A_MU_C, A_MU_REC, A_TAU, A_G, A_AB_REF, A_Q_REF, A_C11, A_K_A, A
 N_LAW_VECTOR = 11
 
 
-def _rail_patch() -> PolachPatch:
-    """The wheel-rail patch on a contaminated rail: Polach 2005 wet set, S1002 on a straight 60E1 rail."""
-    return PolachPatch(k_A=0.30, k_S=0.10, G_Pa=82e9, ab_ref_m2=6.1235e-5, Q_ref_N=88290.0, C11=3.530)
-
-
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class AdhesionParams(Validated):
     """Virtual-track adhesion: the law, its levels, the recovery constant and the Polach patch."""
 
     law: str = param("energetic", choices=tuple(ADHESION_LAWS),
                      doc="adhesion law: 'energetic' (paper Eqs. 1-4, recovery with the dissipated energy) or "
                          "'constant' (Polach at mu_c, no recovery)")
-    mu_c: float = param(0.08, ge=0.0, le=1.0, doc="degraded (simulated) adhesion coefficient mu_d = mu_c")
-    mu_rec: float = param(0.15, ge=0.0, le=1.0, doc="maximum adhesion after recovery mu_r = mu_rec")
-    tau_m_per_J: float = param(1.9e-4, unit="m/J", ge=0.0, doc="recovery constant tau of Eq. 4 (0: no recovery)")
+    mu_c: float = param(ge=0.0, le=1.0, doc="degraded (simulated) adhesion coefficient mu_d = mu_c")
+    mu_rec: float = param(ge=0.0, le=1.0, doc="maximum adhesion after recovery mu_r = mu_rec")
+    tau_m_per_J: float = param(unit="m/J", ge=0.0, doc="recovery constant tau of Eq. 4 (0: no recovery)")
     #: the wheel-rail Polach patch ([patch]: k_A, k_S, G_Pa, ab_ref_m2, Q_ref_N, C11)
-    patch: PolachPatch = field(default_factory=_rail_patch)
-    v_min_m_s: float = param(0.1, unit="m/s", gt=0.0,
+    patch: PolachPatch
+    v_min_m_s: float = param(unit="m/s", gt=0.0,
                              doc="creepage regularisation: e = s / max(|v|, v_min) near standstill")
 
     def _check(self, source: str, prefix: str) -> None:

@@ -33,13 +33,13 @@ from .params import Validated, param
 from .rig import motor_torque_limit, motor_torque_limits  # noqa: F401  (the rig's motor envelope)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ControllerParams(Validated):
     """Sliding-mode controller tuning (paper Table 2, nominal)."""
 
-    k_Nm: float = param(2.0e4, unit="N m", ge=0.0, doc="gain k of the discontinuous part")
-    delta_rad_s: float = param(0.03, unit="rad/s", ge=0.0, doc="dead-zone half-width delta of R")
-    sigma_s_rad: float = param(10.0, unit="s/rad", gt=0.0, doc="slope sigma of R beyond the dead zone")
+    k_Nm: float = param(unit="N m", ge=0.0, doc="gain k of the discontinuous part")
+    delta_rad_s: float = param(unit="rad/s", ge=0.0, doc="dead-zone half-width delta of R")
+    sigma_s_rad: float = param(unit="s/rad", gt=0.0, doc="slope sigma of R beyond the dead zone")
     continuous_part: bool = param(True, doc="use the model-based continuous part u_cont (Eq. 6)")
 
 

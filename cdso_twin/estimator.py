@@ -31,12 +31,12 @@ from .params import Validated, param
 from .rig import SensorParams  # noqa: F401  (the rig's sensors: [sensors] of models/cdso_rig.toml)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class EstimatorParams(Validated):
     """Torque estimator (paper Table 2: cut-off frequency 1 kHz nominal)."""
 
-    cutoff_hz: float = param(1000.0, unit="Hz", gt=0.0, doc="cut-off of the derivative filter (Table 2)")
-    speed_cutoff_hz: float = param(1000.0, unit="Hz", gt=0.0, doc="cut-off of the encoder speed filter")
+    cutoff_hz: float = param(unit="Hz", gt=0.0, doc="cut-off of the derivative filter (Table 2)")
+    speed_cutoff_hz: float = param(unit="Hz", gt=0.0, doc="cut-off of the encoder speed filter")
 
 
 class RigSensors:

@@ -69,10 +69,6 @@ def clear_interrupt() -> None:
     _interrupt[0] = False
 
 
-class SimulationDiverged(RuntimeError):
-    """The simulation left its physical range; the message says when and why."""
-
-
 #: signal name -> (unit, number of columns (0: scalar), description)
 SIGNALS: dict[str, tuple[str, int, str]] = {
     "t": ("s", 0, "time"),

@@ -44,6 +44,7 @@ import numpy as np
 
 from . import __version__
 from .metrics import PRINTED, SUMMARY_FIELDS, summary_fields  # noqa: F401  (the table: cdso_twin.metrics)
+from .wsp import COMMAND_NAMES
 
 #: rows per HDF5 chunk along time (4096 rows of 8 float64 columns: 256 KiB)
 CHUNK_ROWS = 4096
@@ -77,7 +78,7 @@ _DIMS_BY_COLUMNS = {4: "wheelset", 8: "roller"}
 
 #: integer states: signal name -> (flag_values, flag_meanings); stored as int8
 FLAGS: dict[str, tuple[tuple[int, ...], str]] = {
-    "wsp_command": ((0, 1, 2, 3), "apply hold release periodic_release"),
+    "wsp_command": (tuple(range(len(COMMAND_NAMES))), " ".join(n.lower() for n in COMMAND_NAMES)),
     "wsp_state": ((0, 1), "not_sliding sliding"),
     "flange": ((0, 1), "no_flange_contact flange_contact"),
 }

@@ -181,9 +181,11 @@ class Validated:
 def from_mapping(cls: type, data: dict, source: str = "", prefix: str = "") -> Any:
     """Build the frozen dataclass ``cls`` from a TOML table, validating every key and value.
 
-    A nested section that is missing takes its field's default; a nested section given in part
-    takes the keys it does not give from that default (e.g. ``[derailment_quotient]`` with only
-    ``warn`` keeps the default ``trip`` and ``persist_s``).
+    A key or nested section that is missing takes its field's default; the parameter sets have
+    none for their physical values (docs/parameters.md), so their tables must be complete (a
+    scenario's override section is merged into its set file first). A nested section given in
+    part takes the keys it does not give from its field's default, if the field has one (the
+    scenario's own sections).
     """
     if not isinstance(data, dict):
         raise ParameterError(source, prefix, f"must be a table (section), got {type(data).__name__}")
@@ -333,11 +335,3 @@ def field_meta(cls: type, dotted: str) -> dict | None:
         cls = get_type_hints(cls)[part]
     return None
 
-
-def describe(cls: type) -> list[tuple[str, str, str, Any]]:
-    """(name, unit, description, default) for each field: used by docs and ``--help`` texts."""
-    rows = []
-    for f in dataclasses.fields(cls):
-        default = None if f.default is dataclasses.MISSING else f.default
-        rows.append((f.name, f.metadata.get("unit", ""), f.metadata.get("doc", ""), default))
-    return rows

@@ -21,7 +21,7 @@ from numba import njit
 from .params import ParameterError, Validated, param
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class PolachPatch(Validated):
     """Polach's creep-curve shape (2005 reduction factors) and the Hertz patch it acts on.
 

@@ -25,7 +25,7 @@ The kernels are numba functions that the plants' own kernels call (inlined by LL
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -38,19 +38,19 @@ from .plant import MULTIBODY_PLANTS
 _3D = MULTIBODY_PLANTS
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SensorParams(Validated):
     """Roller-rig sensors."""
 
-    encoder_bits: int = param(24, ge=8, le=32, doc="absolute encoder resolution (bits per revolution)")
-    load_cell_noise_N: float = param(50.0, unit="N", ge=0.0, doc="load-cell noise, standard deviation per axis")
-    load_cell_range_x_N: float = param(1.0e5, unit="N", gt=0.0,
+    encoder_bits: int = param(ge=8, le=32, doc="absolute encoder resolution (bits per revolution)")
+    load_cell_noise_N: float = param(unit="N", ge=0.0, doc="load-cell noise, standard deviation per axis")
+    load_cell_range_x_N: float = param(unit="N", gt=0.0,
                                        doc="measuring range of a load cell, longitudinal (+-)")
-    load_cell_range_z_N: float = param(2.5e5, unit="N", gt=0.0,
+    load_cell_range_z_N: float = param(unit="N", gt=0.0,
                                        doc="measuring range of a load cell, vertical (+-)")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class AxialLinkParams(Validated):
     """Front and rear axial links holding the vehicle on the rig (paper 3.1.2, Table 2).
 
@@ -59,30 +59,30 @@ class AxialLinkParams(Validated):
 
     dof: int = param(5, choices=(5, 2), plants=_3D,
                      doc="degrees of freedom constrained: 5 (nominal) or 2 (only x and y)")
-    k_c_N_m: float = param(1e8, unit="N/m", gt=0.0, plants=_3D, doc="constraint stiffness k_c")
-    c_c_Ns_m: float = param(1e5, unit="N s/m", ge=0.0, plants=_3D, doc="constraint damping c_c")
-    length_m: float = param(3.0, unit="m", gt=0.0, plants=_3D,
+    k_c_N_m: float = param(unit="N/m", gt=0.0, plants=_3D, doc="constraint stiffness k_c")
+    c_c_Ns_m: float = param(unit="N s/m", ge=0.0, plants=_3D, doc="constraint damping c_c")
+    length_m: float = param(unit="m", gt=0.0, plants=_3D,
                             doc="length of a link from its carbody end to its anchor on the rig (estimate)")
-    height_m: float = param(1.06, unit="m", gt=0.0, plants=_3D,
+    height_m: float = param(unit="m", gt=0.0, plants=_3D,
                             doc="height of the link's carbody end above the roller crowns (coupler height)")
-    rating_N: float = param(4.0e5, unit="N", gt=0.0, plants=_3D,
+    rating_N: float = param(unit="N", gt=0.0, plants=_3D,
                             doc="rated force of one axial link (estimate; the links carry the vehicle's "
                                 "whole braking force)")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Contact3DParams(Validated):
     """Wheel–roller contact of the 3D plant (contact library, docs/contact.md)."""
 
-    wheel_profile: str = param("S1002", plants=_3D,
+    wheel_profile: str = param(plants=_3D,
                                doc="'S1002' or a profile file (.txt y z in mm, .prw), relative to models/")
-    roller_profile: str = param("60E1", plants=_3D,
+    roller_profile: str = param(plants=_3D,
                                 doc="'60E1' (canted by laying_angle_inv) or a laid roller-profile file (.txt, .prr)")
-    laying_angle_inv: float = param(20.0, ge=0.0, le=100.0, plants=_3D,
+    laying_angle_inv: float = param(ge=0.0, le=100.0, plants=_3D,
                                     doc="laying angle alpha_p as 1:N (20, 40; 0 = upright)")
-    damping_Ns_m: float = param(2.0e5, unit="N s/m", ge=0.0, plants=_3D,
+    damping_Ns_m: float = param(unit="N s/m", ge=0.0, plants=_3D,
                                 doc="normal contact damping per contact (about 10 % of critical)")
-    v_min_m_s: float = param(0.5, unit="m/s", gt=0.0, plants=_3D,
+    v_min_m_s: float = param(unit="m/s", gt=0.0, plants=_3D,
                              doc="floor of the rolling speed in the creepages")
 
     def _check(self, source: str, prefix: str) -> None:
@@ -117,51 +117,46 @@ def load_profile_ref(ref: str, kind: str):
     return prof
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SupportParams(Validated):
     """Roller supports with 3-axial load cells (3D plant): the roller's bearing pedestals are
     springs in x and z, so the load cell reads the dynamic reaction k x + c x_dot, not the ideal
     contact force."""
 
-    k_x_N_m: float = param(2.0e10, unit="N/m", gt=0.0, plants=_3D,
+    k_x_N_m: float = param(unit="N/m", gt=0.0, plants=_3D,
                            doc="longitudinal stiffness of a roller support (estimate)")
-    k_z_N_m: float = param(2.0e10, unit="N/m", gt=0.0, plants=_3D,
+    k_z_N_m: float = param(unit="N/m", gt=0.0, plants=_3D,
                            doc="vertical stiffness of a roller support (estimate)")
-    damping_ratio: float = param(0.1, ge=0.0, le=2.0, plants=_3D,
+    damping_ratio: float = param(ge=0.0, le=2.0, plants=_3D,
                                  doc="damping ratio of the roller on its supports")
 
 
-def _roller_patch() -> PolachPatch:
-    """The wheel-roller patch: clean, dry steel (Polach 2005 dry set), S1002 on the 60E1 roller."""
-    return PolachPatch(k_A=1.0, k_S=0.4, G_Pa=82e9, ab_ref_m2=5.0269e-5, Q_ref_N=88290.0, C11=3.436)
-
-
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RigParams(Validated):
     """CDSO roller rig (paper Table 1) and the wheel–roller contact of the real rig."""
 
-    r_r_m: float = param(0.725, unit="m", gt=0.0, doc="roller radius r_r")
-    m_r_kg: float = param(2980.0, unit="kg", gt=0.0, doc="roller mass m_r")
-    J_r_kgm2: float = param(705.0, unit="kg m^2", gt=0.0, doc="roller inertia J_r")
-    J_mot_kgm2: float = param(200.0, unit="kg m^2", ge=0.0, doc="motor inertia J_mot (direct drive)")
-    T_nom_Nm: float = param(38500.0, unit="N m", gt=0.0, doc="motor nominal torque T_nom")
-    omega_max_rad_s: float = param(141.0, unit="rad/s", gt=0.0, doc="motor maximum speed omega_max")
-    omega_base_rad_s: float = param(100.0, unit="rad/s", gt=0.0,
+    r_r_m: float = param(unit="m", gt=0.0, doc="roller radius r_r")
+    m_r_kg: float = param(unit="kg", gt=0.0, doc="roller mass m_r")
+    J_r_kgm2: float = param(unit="kg m^2", gt=0.0, doc="roller inertia J_r")
+    J_mot_kgm2: float = param(unit="kg m^2", ge=0.0, doc="motor inertia J_mot (direct drive)")
+    T_nom_Nm: float = param(unit="N m", gt=0.0, doc="motor nominal torque T_nom")
+    omega_max_rad_s: float = param(unit="rad/s", gt=0.0, doc="motor maximum speed omega_max")
+    omega_base_rad_s: float = param(unit="rad/s", gt=0.0,
                                     doc="motor base speed: constant torque below, constant power above")
-    drive_bandwidth_hz: float = param(200.0, unit="Hz", gt=0.0, doc="torque-control bandwidth of the drive")
-    mu_rig: float = param(0.30, gt=0.0, le=1.0, doc="real wheel–roller friction coefficient")
+    drive_bandwidth_hz: float = param(unit="Hz", gt=0.0, doc="torque-control bandwidth of the drive")
+    mu_rig: float = param(gt=0.0, le=1.0, doc="real wheel–roller friction coefficient")
     #: the wheel-roller Polach patch ([patch]: k_A, k_S, G_Pa, ab_ref_m2, Q_ref_N, C11)
-    patch: PolachPatch = field(default_factory=_roller_patch)
-    v_min_m_s: float = param(0.1, unit="m/s", gt=0.0, doc="creepage regularisation near standstill")
-    drive_power_supply_W: float = param(1.6e7, unit="W", gt=0.0,
+    patch: PolachPatch
+    v_min_m_s: float = param(unit="m/s", gt=0.0, doc="creepage regularisation near standstill")
+    drive_power_supply_W: float = param(unit="W", gt=0.0,
                                         doc="rated power of the rig's drive supply, all motors together")
-    brake_omega_eps_rad_s: float = param(0.2, unit="rad/s", gt=0.0,
+    brake_omega_eps_rad_s: float = param(unit="rad/s", gt=0.0,
                                          doc="friction brake on the rig wheelset: the torque falls linearly "
                                              "to zero below this speed (regularised Coulomb friction)")
-    sensors: SensorParams = field(default_factory=SensorParams)
-    links: AxialLinkParams = field(default_factory=AxialLinkParams)
-    contact3d: Contact3DParams = field(default_factory=Contact3DParams)
-    support: SupportParams = field(default_factory=SupportParams)
+    sensors: SensorParams
+    links: AxialLinkParams
+    contact3d: Contact3DParams
+    support: SupportParams
 
     @property
     def J_roller(self) -> float:

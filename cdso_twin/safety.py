@@ -39,7 +39,7 @@ Cost: one numba call per tick, which computes every value and checks it
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -50,13 +50,13 @@ from .plant import MULTIBODY_PLANTS, PLANTS
 from .rig import motor_torque_limit
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class MonitorLimits(Validated):
     """Warn and trip thresholds of one monitor."""
 
     warn: float = param(ge=0.0, doc="a warn event when the value exceeds this (every monitored value is >= 0)")
     trip: float = param(ge=0.0, doc="the test is stopped when the value exceeds this")
-    persist_s: float = param(0.0, unit="s", ge=0.0, doc="the value must stay beyond a threshold this long")
+    persist_s: float = param(unit="s", ge=0.0, doc="the value must stay beyond a threshold this long")
 
     def _check(self, source: str, prefix: str) -> None:
         if self.trip < self.warn:
@@ -64,32 +64,28 @@ class MonitorLimits(Validated):
                                  f"must not be below warn ({self.warn:g})")
 
 
-def _lim(warn, trip, persist=0.0):
-    return field(default_factory=lambda: MonitorLimits(warn, trip, persist))
-
-
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SafetyParams(Validated):
     """Rig safety supervisor (models/rig_safety.toml gives the source of every value)."""
 
     enabled: bool = param(True, doc="false: no monitor runs (every run says so)")
-    wheel_unloading: MonitorLimits = _lim(0.4, 0.6)
-    derailment_quotient: MonitorLimits = _lim(0.6, 0.9, 0.05)
-    flange_angle_deg: float = param(70.0, unit="deg", gt=45.0, lt=90.0,
+    wheel_unloading: MonitorLimits
+    derailment_quotient: MonitorLimits
+    flange_angle_deg: float = param(unit="deg", gt=45.0, lt=90.0,
                                     doc="flange angle of the wheel profile (Nadal's limit off the flange)")
-    flange_contact: MonitorLimits = _lim(1.0e3, 2.0e4, 0.1)
-    lateral_displacement: MonitorLimits = _lim(0.006, 0.009)
-    roller_overspeed: MonitorLimits = _lim(0.95, 0.99)
-    motor_torque_limit: MonitorLimits = _lim(2.0, 20.0)
-    drive_power: MonitorLimits = _lim(0.8, 1.0)
-    axial_link_force: MonitorLimits = _lim(0.8, 1.0)
-    load_cell_range: MonitorLimits = _lim(0.9, 1.0)
-    macro_slip: MonitorLimits = _lim(0.015, 0.03, 0.2)
-    slip_v_floor_m_s: float = param(2.78, unit="m/s", gt=0.0,
+    flange_contact: MonitorLimits
+    lateral_displacement: MonitorLimits
+    roller_overspeed: MonitorLimits
+    motor_torque_limit: MonitorLimits
+    drive_power: MonitorLimits
+    axial_link_force: MonitorLimits
+    load_cell_range: MonitorLimits
+    macro_slip: MonitorLimits
+    slip_v_floor_m_s: float = param(unit="m/s", gt=0.0,
                                     doc="macro-slip: below this speed the creepage is taken relative to it")
-    stop_deceleration_m_s2: float = param(2.5, unit="m/s^2", gt=0.0,
+    stop_deceleration_m_s2: float = param(unit="m/s^2", gt=0.0,
                                           doc="controlled stop after a trip: roller surface deceleration")
-    stop_max_s: float = param(3.0, unit="s", gt=0.0,
+    stop_max_s: float = param(unit="s", gt=0.0,
                               doc="the controlled stop is simulated at most this long after the trip")
 
 

@@ -28,14 +28,14 @@ judged signal after the transient.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from .params import ParameterError, Validated, param
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Thresholds(Validated):
     """The two thresholds of one criterion."""
 
@@ -48,18 +48,18 @@ class Thresholds(Validated):
                                  f"must not be below degraded ({self.degraded:g})")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ValidityParams(Validated):
     """Thresholds of the HIL validity verdict (models/hil_validity.toml gives each one's reason)."""
 
-    speed_tracking: Thresholds = field(default_factory=lambda: Thresholds(0.02, 0.05))
-    v_floor_m_s: float = param(2.78, unit="m/s", gt=0.0,
+    speed_tracking: Thresholds
+    v_floor_m_s: float = param(unit="m/s", gt=0.0,
                                doc="speed floor of the relative speed error (below it the error is "
                                    "taken relative to this speed)")
-    torque_tracking: Thresholds = field(default_factory=lambda: Thresholds(0.25, 0.5))
-    drive_limit: Thresholds = field(default_factory=lambda: Thresholds(0.01, 0.05))
-    adhesion_gap: Thresholds = field(default_factory=lambda: Thresholds(0.025, 0.05))
-    estimator_bias: Thresholds = field(default_factory=lambda: Thresholds(0.02, 0.05))
+    torque_tracking: Thresholds
+    drive_limit: Thresholds
+    adhesion_gap: Thresholds
+    estimator_bias: Thresholds
 
 
 #: criterion -> (label, formula) for reasons, reports and docs

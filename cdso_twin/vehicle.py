@@ -50,39 +50,39 @@ from .constants import G_ACC, N_WHEELSETS
 from .params import ParameterError, Validated, param
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class VehicleParams(Validated):
     """E464 locomotive: masses, geometry and suspension (values marked in the TOML as sourced or estimated)."""
 
     name: str = param("E464", doc="vehicle name")
-    m_carbody_kg: float = param(48800.0, unit="kg", gt=0.0, doc="carbody mass")
-    I_carbody_kgm2: float = param(1.2e6, unit="kg m^2", gt=0.0, doc="carbody pitch inertia")
-    m_bogie_kg: float = param(9000.0, unit="kg", gt=0.0, doc="bogie mass (frame, motors, axleboxes)")
-    I_bogie_kgm2: float = param(1.0e4, unit="kg m^2", gt=0.0, doc="bogie pitch inertia")
-    m_w_kg: float = param(1300.0, unit="kg", gt=0.0, doc="wheelset mass m_w (Table 1)")
-    J_w_kgm2: float = param(160.0, unit="kg m^2", gt=0.0, doc="wheelset polar inertia J_w (Table 1)")
-    r_w_m: float = param(0.445, unit="m", gt=0.0, doc="wheel rolling radius r_w (Table 1)")
-    half_pivot_distance_m: float = param(3.77, unit="m", gt=0.0, doc="half the bogie pivot distance")
-    half_wheelbase_m: float = param(1.325, unit="m", gt=0.0, doc="half the bogie wheelbase")
-    h_carbody_m: float = param(1.75, unit="m", gt=0.0, doc="carbody centre of gravity above rail")
-    h_bogie_m: float = param(0.70, unit="m", gt=0.0, doc="bogie centre of gravity above rail")
-    h_secondary_m: float = param(1.05, unit="m", gt=0.0, doc="height of the secondary spring seats")
-    h_traction_rod_m: float = param(0.50, unit="m", gt=0.0, doc="height of the traction rod")
-    half_secondary_spacing_m: float = param(1.0, unit="m", gt=0.0,
+    m_carbody_kg: float = param(unit="kg", gt=0.0, doc="carbody mass")
+    I_carbody_kgm2: float = param(unit="kg m^2", gt=0.0, doc="carbody pitch inertia")
+    m_bogie_kg: float = param(unit="kg", gt=0.0, doc="bogie mass (frame, motors, axleboxes)")
+    I_bogie_kgm2: float = param(unit="kg m^2", gt=0.0, doc="bogie pitch inertia")
+    m_w_kg: float = param(unit="kg", gt=0.0, doc="wheelset mass m_w (Table 1)")
+    J_w_kgm2: float = param(unit="kg m^2", gt=0.0, doc="wheelset polar inertia J_w (Table 1)")
+    r_w_m: float = param(unit="m", gt=0.0, doc="wheel rolling radius r_w (Table 1)")
+    half_pivot_distance_m: float = param(unit="m", gt=0.0, doc="half the bogie pivot distance")
+    half_wheelbase_m: float = param(unit="m", gt=0.0, doc="half the bogie wheelbase")
+    h_carbody_m: float = param(unit="m", gt=0.0, doc="carbody centre of gravity above rail")
+    h_bogie_m: float = param(unit="m", gt=0.0, doc="bogie centre of gravity above rail")
+    h_secondary_m: float = param(unit="m", gt=0.0, doc="height of the secondary spring seats")
+    h_traction_rod_m: float = param(unit="m", gt=0.0, doc="height of the traction rod")
+    half_secondary_spacing_m: float = param(unit="m", gt=0.0,
                                             doc="longitudinal half-spacing of the secondary springs on a bogie")
-    k_pz_N_m: float = param(1.2e6, unit="N/m", gt=0.0, doc="primary vertical stiffness per axlebox")
-    c_pz_Ns_m: float = param(2.0e4, unit="N s/m", ge=0.0, doc="primary vertical damping per axlebox")
-    k_px_N_m: float = param(2.0e7, unit="N/m", gt=0.0, doc="primary longitudinal (bushing) stiffness per axlebox")
-    c_px_Ns_m: float = param(2.0e4, unit="N s/m", ge=0.0, doc="primary longitudinal damping per axlebox")
-    k_sz_N_m: float = param(2.4e6, unit="N/m", gt=0.0, doc="secondary vertical stiffness per bogie")
-    c_sz_Ns_m: float = param(6.0e4, unit="N s/m", ge=0.0, doc="secondary vertical damping per bogie")
-    k_sx_N_m: float = param(3.0e5, unit="N/m", ge=0.0,
+    k_pz_N_m: float = param(unit="N/m", gt=0.0, doc="primary vertical stiffness per axlebox")
+    c_pz_Ns_m: float = param(unit="N s/m", ge=0.0, doc="primary vertical damping per axlebox")
+    k_px_N_m: float = param(unit="N/m", gt=0.0, doc="primary longitudinal (bushing) stiffness per axlebox")
+    c_px_Ns_m: float = param(unit="N s/m", ge=0.0, doc="primary longitudinal damping per axlebox")
+    k_sz_N_m: float = param(unit="N/m", gt=0.0, doc="secondary vertical stiffness per bogie")
+    c_sz_Ns_m: float = param(unit="N s/m", ge=0.0, doc="secondary vertical damping per bogie")
+    k_sx_N_m: float = param(unit="N/m", ge=0.0,
                             doc="secondary longitudinal (flexicoil shear) stiffness per bogie")
-    k_tr_N_m: float = param(1.0e7, unit="N/m", gt=0.0, doc="traction rod stiffness per bogie")
-    c_tr_Ns_m: float = param(2.0e4, unit="N s/m", ge=0.0, doc="traction rod damping per bogie")
-    k_track_N_m: float = param(2.0e8, unit="N/m", gt=0.0, doc="vertical track stiffness under one wheelset")
-    c_track_Ns_m: float = param(2.0e5, unit="N s/m", ge=0.0, doc="vertical track damping under one wheelset")
-    C_max_kNm: float = param(27.5, unit="kN m", gt=0.0,
+    k_tr_N_m: float = param(unit="N/m", gt=0.0, doc="traction rod stiffness per bogie")
+    c_tr_Ns_m: float = param(unit="N s/m", ge=0.0, doc="traction rod damping per bogie")
+    k_track_N_m: float = param(unit="N/m", gt=0.0, doc="vertical track stiffness under one wheelset")
+    c_track_Ns_m: float = param(unit="N s/m", ge=0.0, doc="vertical track damping under one wheelset")
+    C_max_kNm: float = param(unit="kN m", gt=0.0,
                              doc="maximum brake torque per wheelset the brake can produce (a scenario's "
                                  "test.brake_torque_kNm must not exceed it)")
 

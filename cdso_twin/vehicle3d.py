@@ -41,56 +41,56 @@ N_BOGIES = 2
 N_WHEELSETS_PER_BOGIE = 2
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Vehicle3DParams(Validated):
     """3D model of the locomotive (default: the E464): the values the 2D model does not have (see
     the module doc; the E464's are estimates unless ``models/e464_3d.toml`` names a source)."""
 
     name: str = param("E464 3D", doc="label")
-    n_bogies: int = param(N_BOGIES, unit="1", ge=1, plants=_3D,
+    n_bogies: int = param(unit="1", ge=1, plants=_3D,
                           doc="number of bogies (the twin models a Bo'Bo': 2)")
-    n_wheelsets_per_bogie: int = param(N_WHEELSETS_PER_BOGIE, unit="1", ge=1, plants=_3D,
+    n_wheelsets_per_bogie: int = param(unit="1", ge=1, plants=_3D,
                                        doc="wheelsets per bogie (the twin models a Bo'Bo': 2)")
-    carbody_length_m: float = param(15.75, unit="m", gt=0.0, le=40.0, plants=_3D,
+    carbody_length_m: float = param(unit="m", gt=0.0, le=40.0, plants=_3D,
                                     doc="carbody length between its ends, where the axial links are "
                                         "attached (front end at +L/2, rear at -L/2 from the centre)")
-    traction_rod_length_m: float = param(1.0, unit="m", gt=0.0, le=5.0, plants=_3D,
+    traction_rod_length_m: float = param(unit="m", gt=0.0, le=5.0, plants=_3D,
                                          doc="traction rod, longitudinal, from the bogie pivot inboard "
                                              "(towards the carbody centre) to its carbody bracket, at "
                                              "vehicle.h_traction_rod_m")
-    antiyaw_damper_length_m: float = param(1.5, unit="m", gt=0.0, le=5.0, plants=_3D,
+    antiyaw_damper_length_m: float = param(unit="m", gt=0.0, le=5.0, plants=_3D,
                                            doc="anti-yaw damper, longitudinal, from the bogie frame "
                                                "side (at the bogie centre) outboard to its carbody "
                                                "bracket, at vehicle.h_secondary_m")
-    m_axlebox_kg: float = param(200.0, unit="kg", ge=0.0, plants=_3D,
+    m_axlebox_kg: float = param(unit="kg", ge=0.0, plants=_3D,
                                 doc="mass of one axlebox, lumped into its wheelset (taken off the bogie)")
-    I_ws_xz_kgm2: float = param(720.0, unit="kg m^2", gt=0.0, plants=_3D,
+    I_ws_xz_kgm2: float = param(unit="kg m^2", gt=0.0, plants=_3D,
                                 doc="wheelset roll and yaw inertia (without axleboxes)")
-    I_carbody_xx_kgm2: float = param(7.5e4, unit="kg m^2", gt=0.0, plants=_3D, doc="carbody roll inertia")
-    I_carbody_zz_kgm2: float = param(1.2e6, unit="kg m^2", gt=0.0, plants=_3D, doc="carbody yaw inertia")
-    I_bogie_xx_kgm2: float = param(6.0e3, unit="kg m^2", gt=0.0, plants=_3D, doc="bogie roll inertia")
-    I_bogie_zz_kgm2: float = param(1.2e4, unit="kg m^2", gt=0.0, plants=_3D, doc="bogie yaw inertia")
-    half_axlebox_spacing_m: float = param(1.0, unit="m", gt=0.0, plants=_3D,
+    I_carbody_xx_kgm2: float = param(unit="kg m^2", gt=0.0, plants=_3D, doc="carbody roll inertia")
+    I_carbody_zz_kgm2: float = param(unit="kg m^2", gt=0.0, plants=_3D, doc="carbody yaw inertia")
+    I_bogie_xx_kgm2: float = param(unit="kg m^2", gt=0.0, plants=_3D, doc="bogie roll inertia")
+    I_bogie_zz_kgm2: float = param(unit="kg m^2", gt=0.0, plants=_3D, doc="bogie yaw inertia")
+    half_axlebox_spacing_m: float = param(unit="m", gt=0.0, plants=_3D,
                                           doc="lateral half-distance of the primary suspensions")
-    k_py_N_m: float = param(5.0e6, unit="N/m", gt=0.0, plants=_3D,
+    k_py_N_m: float = param(unit="N/m", gt=0.0, plants=_3D,
                             doc="primary lateral (bushing) stiffness per axlebox")
-    c_py_Ns_m: float = param(1.0e4, unit="N s/m", ge=0.0, plants=_3D, doc="primary lateral damping per axlebox")
-    half_flexicoil_spacing_y_m: float = param(1.0, unit="m", gt=0.0, plants=_3D,
+    c_py_Ns_m: float = param(unit="N s/m", ge=0.0, plants=_3D, doc="primary lateral damping per axlebox")
+    half_flexicoil_spacing_y_m: float = param(unit="m", gt=0.0, plants=_3D,
                                               doc="lateral half-distance of the flexicoil springs "
                                                   "(4 per bogie, at +-half_secondary_spacing_m along x)")
-    k_sy_N_m: float = param(3.0e5, unit="N/m", ge=0.0, plants=_3D,
+    k_sy_N_m: float = param(unit="N/m", ge=0.0, plants=_3D,
                             doc="secondary lateral (flexicoil shear) stiffness per bogie")
-    c_sy_Ns_m: float = param(4.0e4, unit="N s/m", ge=0.0, plants=_3D, doc="secondary lateral damper per bogie")
-    c_antiyaw_Ns_m: float = param(4.0e5, unit="N s/m", ge=0.0, plants=_3D,
+    c_sy_Ns_m: float = param(unit="N s/m", ge=0.0, plants=_3D, doc="secondary lateral damper per bogie")
+    c_antiyaw_Ns_m: float = param(unit="N s/m", ge=0.0, plants=_3D,
                                   doc="anti-yaw damper, one per bogie side (longitudinal)")
-    half_antiyaw_spacing_m: float = param(1.35, unit="m", gt=0.0, plants=_3D,
+    half_antiyaw_spacing_m: float = param(unit="m", gt=0.0, plants=_3D,
                                           doc="lateral half-distance of the anti-yaw dampers")
-    bumpstop_clearance_m: float = param(0.03, unit="m", ge=0.0, plants=_3D,
+    bumpstop_clearance_m: float = param(unit="m", ge=0.0, plants=_3D,
                                         doc="lateral clearance carbody-bogie before the bump-stop")
-    k_bumpstop_N_m: float = param(2.0e6, unit="N/m", ge=0.0, plants=_3D, doc="lateral bump-stop stiffness")
-    k_antiroll_Nm_rad: float = param(1.5e6, unit="N m/rad", ge=0.0, plants=_3D,
+    k_bumpstop_N_m: float = param(unit="N/m", ge=0.0, plants=_3D, doc="lateral bump-stop stiffness")
+    k_antiroll_Nm_rad: float = param(unit="N m/rad", ge=0.0, plants=_3D,
                                      doc="anti-roll bar torsional stiffness per bogie (carbody-bogie roll)")
-    k_tr_y_N_m: float = param(0.0, unit="N/m", ge=0.0, plants=_3D,
+    k_tr_y_N_m: float = param(unit="N/m", ge=0.0, plants=_3D,
                               doc="lateral stiffness of the traction rod (0: a pinned rod, longitudinal only)")
 
     def _check(self, source: str, prefix: str) -> None:

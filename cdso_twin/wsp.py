@@ -98,36 +98,36 @@ APPLY, HOLD, RELEASE, PERIODIC_RELEASE = 0, 1, 2, 3
 COMMAND_NAMES = ("APPLY", "HOLD", "RELEASE", "PERIODIC_RELEASE")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class WSPParams(Validated):
     """Parameters of the WSP block (defaults: estimates of typical WSP practice)."""
 
     enabled: bool = param(True, doc="WSP active; false = pass-through C_s = C")
-    vref_decel_max: float = param(1.8, unit="m/s^2", gt=0.0,
+    vref_decel_max: float = param(unit="m/s^2", gt=0.0,
                                   doc="maximum fall rate of V_ref (highest credible train deceleration)")
-    vref_accel_max: float = param(0.3, unit="m/s^2", ge=0.0,
+    vref_accel_max: float = param(unit="m/s^2", ge=0.0,
                                   doc="maximum rise rate of V_ref outside a periodic release")
-    a_ref_tau: float = param(0.1, unit="s", gt=0.0, doc="low-pass time constant of a_ref")
-    accel_tau: float = param(0.01, unit="s", gt=0.0,
+    a_ref_tau: float = param(unit="s", gt=0.0, doc="low-pass time constant of a_ref")
+    accel_tau: float = param(unit="s", gt=0.0,
                              doc="time constant of each of the two low-pass stages of the wheel acceleration")
-    slip_rel: float = param(0.12, unit="-", gt=0.0, lt=1.0,
+    slip_rel: float = param(unit="-", gt=0.0, lt=1.0,
                             doc="speed criterion: relative threshold, fraction of V_ref")
-    slip_abs_kmh: float = param(3.0, unit="km/h", gt=0.0,
+    slip_abs_kmh: float = param(unit="km/h", gt=0.0,
                                 doc="speed criterion: absolute threshold (dominates at low speed)")
-    decel_release: float = param(2.5, unit="m/s^2", gt=0.0,
+    decel_release: float = param(unit="m/s^2", gt=0.0,
                                  doc="accelerometric criterion: wheel deceleration that dumps the brake")
-    reaccel_hold: float = param(1.2, unit="m/s^2", gt=0.0,
+    reaccel_hold: float = param(unit="m/s^2", gt=0.0,
                                 doc="accelerometric criterion: wheel re-acceleration that holds the brake")
-    dump_tau: float = param(0.2, unit="s", gt=0.0, doc="first-order time constant of the dump (release)")
-    fill_tau: float = param(0.4, unit="s", gt=0.0, doc="first-order time constant of the fill (re-apply)")
-    dump_rate_max: float = param(40.0e3, unit="N m/s", gt=0.0, doc="maximum rate of torque decrease")
-    fill_rate_max: float = param(15.0e3, unit="N m/s", gt=0.0, doc="maximum rate of torque increase")
-    activity_gap: float = param(1.0, unit="s", ge=0.0,
+    dump_tau: float = param(unit="s", gt=0.0, doc="first-order time constant of the dump (release)")
+    fill_tau: float = param(unit="s", gt=0.0, doc="first-order time constant of the fill (re-apply)")
+    dump_rate_max: float = param(unit="N m/s", gt=0.0, doc="maximum rate of torque decrease")
+    fill_rate_max: float = param(unit="N m/s", gt=0.0, doc="maximum rate of torque increase")
+    activity_gap: float = param(unit="s", ge=0.0,
                                 doc="WSP activity counts as continuous across gaps without sliding up to this")
-    periodic_after: float = param(3.0, unit="s", gt=0.0,
+    periodic_after: float = param(unit="s", gt=0.0,
                                   doc="continuous activity of a wheelset that triggers a periodic release")
-    periodic_duration: float = param(1.0, unit="s", gt=0.0, doc="duration of a periodic release")
-    v_cutoff_kmh: float = param(1.5, unit="km/h", ge=0.0,
+    periodic_duration: float = param(unit="s", gt=0.0, doc="duration of a periodic release")
+    v_cutoff_kmh: float = param(unit="km/h", ge=0.0,
                                 doc="below this V_ref the WSP stops releasing (standstill)")
 
     def _check(self, source: str, prefix: str) -> None:

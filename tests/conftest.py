@@ -1,5 +1,119 @@
+"""Shared fixtures: the tests run on the shipped parameter sets, read from models/*.toml.
+
+The TOML sets are the only copy of every physical value (docs/parameters.md): the parameter
+dataclasses have no defaults for them. A test takes a set from here (``rig``, ``vehicle``,
+``adhesion``, ... fixtures, or :func:`shipped_set` at module level) and varies a value with
+``dataclasses.replace(adhesion, mu_c=0.06)``; an edit of a shipped file reaches every test.
+"""
+
+import functools
+import json
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+#: the scenario whose parameter sets the tests use (it names the shipped sets of models/)
+SHIPPED_SCENARIO = ROOT / "scenarios" / "nominal_braking.toml"
+
+
+def load_sets(scenario=SHIPPED_SCENARIO):
+    """The Scenario whose parameter sets the fixtures give: by default the shipped nominal scenario,
+    which names the shipped files of models/ (tests/test_shipped_sets.py points it at a copy)."""
+    from cdso_twin.scenario import load_scenario
+
+    return load_scenario(scenario)
+
+
+@functools.cache
+def shipped_scenario():
+    """The Scenario of the shipped scenarios/nominal_braking.toml (loaded once; it is frozen)."""
+    return load_sets(SHIPPED_SCENARIO)
+
+
+def shipped_set(kind: str):
+    """The shipped parameter set of ``kind`` (a key of cdso_twin.scenario.MODEL_KINDS), as the
+    nominal scenario resolves it."""
+    return getattr(shipped_scenario(), kind)
+
+
+@pytest.fixture(scope="session")
+def shipped():
+    """The Scenario of the shipped nominal braking scenario."""
+    return shipped_scenario()
+
+
+@pytest.fixture(scope="session")
+def rig(shipped):
+    return shipped.rig
+
+
+@pytest.fixture(scope="session")
+def vehicle(shipped):
+    return shipped.vehicle
+
+
+@pytest.fixture(scope="session")
+def controller(shipped):
+    return shipped.controller
+
+
+@pytest.fixture(scope="session")
+def estimator(shipped):
+    return shipped.estimator
+
+
+@pytest.fixture(scope="session")
+def wsp(shipped):
+    return shipped.wsp
+
+
+@pytest.fixture(scope="session")
+def adhesion(shipped):
+    return shipped.adhesion
+
+
+@pytest.fixture(scope="session")
+def vehicle_3d(shipped):
+    return shipped.vehicle_3d
+
+
+@pytest.fixture(scope="session")
+def validity(shipped):
+    return shipped.validity
+
+
+@pytest.fixture(scope="session")
+def safety(shipped):
+    return shipped.safety
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(v)
+
+
+def toml_text(data: dict, _prefix: str = "") -> str:
+    """TOML text of a nested table of scalars (keys first, then the sections)."""
+    lines = [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, dict)]
+    for k, v in data.items():
+        if isinstance(v, dict):
+            name = f"{_prefix}.{k}" if _prefix else k
+            lines += ["", f"[{name}]", toml_text(v, name)]
+    return "\n".join(lines)
+
+
+def shipped_file_with(name: str, over: dict) -> str:
+    """TOML text of the shipped models/<name>.toml with the nested table ``over`` merged into it."""
+    from cdso_twin.params import read_toml
+    from cdso_twin.scenario import _deep_merge
+
+    return toml_text(_deep_merge(read_toml(ROOT / "models" / f"{name}.toml"), over)) + "\n"

@@ -1,14 +1,19 @@
 """Degraded-adhesion model (paper Eqs. 1-4) and the Polach creep law it uses."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import shipped_set
 
 from cdso_twin.adhesion import AdhesionParams, creep_curve, solve_adhesion
 from cdso_twin.contact.polach import polach_coefficient, polach_longitudinal
+from cdso_twin.params import to_dict
+from cdso_twin.scenario import _deep_merge
 
-P = AdhesionParams()
+P = shipped_set("adhesion")
+VEH = shipped_set("vehicle")
 N = 176580.0
 
 
@@ -61,7 +66,7 @@ def test_df_de_matches_finite_difference():
 
 
 def test_tau_zero_is_constant_adhesion():
-    p0 = AdhesionParams(tau_m_per_J=0.0)
+    p0 = replace(P, tau_m_per_J=0.0)
     for e in (0.01, 0.5):
         f, lam, _, _ = solve(e, p=p0)
         assert lam == 0.0 and f == pytest.approx(curve(e, p0.mu_c, p=p0))
@@ -89,13 +94,14 @@ def test_polach_saturates_at_mu():
 def test_bad_adhesion_parameters():
     from cdso_twin.params import ParameterError, from_mapping
     with pytest.raises(ParameterError, match="k_S <= k_A"):
-        from_mapping(AdhesionParams, {"patch": {"k_A": 0.1, "k_S": 0.3}}, "x.toml")
+        from_mapping(AdhesionParams, _deep_merge(to_dict(P), {"patch": {"k_A": 0.1, "k_S": 0.3}}), "x.toml")
     with pytest.raises(ParameterError, match="unique solution"):
-        from_mapping(AdhesionParams, {"mu_c": 0.02, "mu_rec": 0.3}, "x.toml")
+        from_mapping(AdhesionParams, _deep_merge(to_dict(P), {"mu_c": 0.02, "mu_rec": 0.3}), "x.toml")
     # the recovery's consistency rules belong to the law that recovers: the constant law ignores mu_rec
-    assert from_mapping(AdhesionParams, {"law": "constant", "mu_c": 0.2, "mu_rec": 0.1}, "x.toml").mu_c == 0.2
+    table = _deep_merge(to_dict(P), {"law": "constant", "mu_c": 0.2, "mu_rec": 0.1})
+    assert from_mapping(AdhesionParams, table, "x.toml").mu_c == 0.2
     with pytest.raises(ParameterError, match="must be one of"):
-        from_mapping(AdhesionParams, {"law": "linear"}, "x.toml")
+        from_mapping(AdhesionParams, _deep_merge(to_dict(P), {"law": "linear"}), "x.toml")
 
 
 # ------------------------------------------------------------------------------- the law seam
@@ -104,8 +110,8 @@ def _history(adhesion, C_brake=9.5e3, n=10000, dt=2e-4):
     """sha256 of the virtual vehicle's state, tick by tick, braking from 80 km/h, and the vehicle."""
     import hashlib
 
-    from cdso_twin.vehicle import VehicleParams, VirtualVehicle
-    veh = VirtualVehicle(VehicleParams(), adhesion, dt, 80 / 3.6)
+    from cdso_twin.vehicle import VirtualVehicle
+    veh = VirtualVehicle(VEH, adhesion, dt, 80 / 3.6)
     h = hashlib.sha256()
     C = np.full(4, -C_brake)
     for _ in range(n):
@@ -119,8 +125,8 @@ def test_the_energetic_law_behind_the_seam_is_bit_identical_to_before():
     """The paper's law (the default) through cdso_twin.adhesion.adhesion_law gives the numbers the
     vehicle gave when it called solve_adhesion itself (recorded before the seam was introduced:
     2 s of braking at 9.5 kN m, the wheelsets sliding at 15 % with the recovery active)."""
-    assert AdhesionParams().law == "energetic"
-    digest, veh = _history(AdhesionParams(law="energetic"))
+    assert P.law == "energetic" == AdhesionParams.__dataclass_fields__["law"].default
+    digest, veh = _history(replace(P, law="energetic"))
     assert np.all(veh.e > 0.14) and veh.lam.max() > 0.6
     assert veh.x.hex() == "0x1.53aee0918d2e4p+5" and veh.v.hex() == "0x1.4211f203d4bdbp+4"
     assert digest == "49c5b138afe6bd3a53c0c439a4d584aa6055b4df9c8c81a19253e050ebee0361"
@@ -129,8 +135,8 @@ def test_the_energetic_law_behind_the_seam_is_bit_identical_to_before():
 def test_the_constant_law_is_polach_at_mu_c_without_recovery():
     """law = "constant" is f = f_d(e): bit for bit the energetic law with tau = 0 and mu_rec = mu_c
     (the same creep curve, the same bracket of the force solve), and lambda stays 0."""
-    a, va = _history(AdhesionParams(law="constant", mu_c=0.1, mu_rec=0.15, tau_m_per_J=1.9e-4), n=4000)
-    b, _ = _history(AdhesionParams(law="energetic", mu_c=0.1, mu_rec=0.1, tau_m_per_J=0.0), n=4000)
+    a, va = _history(replace(P, law="constant", mu_c=0.1, mu_rec=0.15, tau_m_per_J=1.9e-4), n=4000)
+    b, _ = _history(replace(P, law="energetic", mu_c=0.1, mu_rec=0.1, tau_m_per_J=0.0), n=4000)
     assert a == b and np.all(va.lam == 0.0) and np.all(va.e > 0.1)
 
 
@@ -138,14 +144,14 @@ def test_the_constant_law_gives_the_closed_form_stopping_distance():
     """Brake demand 0.08 below the constant adhesion 0.15: s = v0^2 / (2 a), a = 4 C / (r_w M_eq)
     (cdso_twin.vehicle.ideal_stopping_distance; as test_vehicle's tau = 0 case, here by the law)."""
     from cdso_twin.constants import G_ACC
-    from cdso_twin.vehicle import VehicleParams, VirtualVehicle, ideal_stopping_distance
-    P, v0, dt = VehicleParams(), 80 / 3.6, 2e-4
-    C_brake = 0.08 * P.mass_kg * G_ACC / 4 * P.r_w_m
-    veh = VirtualVehicle(P, AdhesionParams(law="constant", mu_c=0.15), dt, v0)
+    from cdso_twin.vehicle import VirtualVehicle, ideal_stopping_distance
+    V, v0, dt = VEH, 80 / 3.6, 2e-4
+    C_brake = 0.08 * V.mass_kg * G_ACC / 4 * V.r_w_m
+    veh = VirtualVehicle(V, replace(P, law="constant", mu_c=0.15), dt, v0)
     C = np.full(4, -C_brake)
     while veh.v > 0.05:
         veh.update(C)
-    assert veh.x == pytest.approx(ideal_stopping_distance(P, v0, C_brake), rel=0.01)
+    assert veh.x == pytest.approx(ideal_stopping_distance(V, v0, C_brake), rel=0.01)
     assert np.all(veh.lam == 0.0)
 
 
@@ -154,6 +160,6 @@ def test_every_law_of_the_registry_is_a_choice_and_dispatches():
     assert AdhesionParams.__dataclass_fields__["law"].metadata["choices"] == tuple(ADHESION_LAWS)
     assert len({entry.id for entry in ADHESION_LAWS.values()}) == len(ADHESION_LAWS)
     for name in ADHESION_LAWS:
-        p = AdhesionParams(law=name)
+        p = replace(P, law=name)
         f, lam, W, dfde = adhesion_law(law_id(p), 0.05, N, law_vector(p), 0.0)
         assert 0.0 < f <= p.mu_rec and dfde >= 0.0 and W == pytest.approx(f * N * 0.05)

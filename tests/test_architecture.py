@@ -131,7 +131,9 @@ def test_the_virtual_track_and_the_rig_share_one_patch_shape():
     assert type(sc.adhesion.patch) is PolachPatch and type(sc.rig.patch) is PolachPatch
     assert (sc.rig.patch.k_A, sc.rig.patch.C11) == (1.0, 3.436)                   # models/cdso_rig.toml [patch]
     assert (sc.adhesion.patch.k_A, sc.adhesion.patch.C11) == (0.30, 3.530)        # adhesion_degraded.toml
-    assert RigParams().patch == sc.rig.patch and AdhesionParams().patch == sc.adhesion.patch
+    for cls in (RigParams, AdhesionParams):                   # the files are the only copy of the patch
+        (f,) = [f for f in dataclasses.fields(cls) if f.name == "patch"]
+        assert f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
     over = load_scenario(NOMINAL, ["rig.patch.k_A=0.9", "adhesion.patch.k_S=0.2"])
     assert over.rig.patch.k_A == 0.9 and over.rig.patch.C11 == 3.436 and over.adhesion.patch.k_S == 0.2
     with pytest.raises(ParameterError, match=r"'rig.k_A': unknown key \(did you mean 'rig.patch.k_A'\?\)"):

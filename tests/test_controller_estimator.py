@@ -1,13 +1,15 @@
 """Sliding-mode controller (Eqs. 5-8) and the torque estimator (Eqs. 9-10)."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import shipped_set
 
-from cdso_twin.controller import ControllerParams, RollerControllers, discontinuous_characteristic
-from cdso_twin.estimator import EstimatorParams, RigSensors, TorqueEstimator
-from cdso_twin.rig import SensorParams, motor_torque_limit
+from cdso_twin.controller import RollerControllers, discontinuous_characteristic
+from cdso_twin.estimator import RigSensors, TorqueEstimator
+from cdso_twin.rig import motor_torque_limit
 
 J_w, J, R, r = 160.0, 905.0, 0.725, 0.445
 
@@ -29,7 +31,7 @@ def test_motor_envelope():
 
 def test_continuous_part_makes_the_rig_wheel_follow_the_virtual_one():
     """Rigid wheel-roller pair: with u from Eq. 6 the rig wheel has the virtual acceleration."""
-    ctrl = RollerControllers(ControllerParams(k_Nm=0.0), J_w, J, R, r, 1e9, 1e9, 2e9)
+    ctrl = RollerControllers(replace(shipped_set("controller"), k_Nm=0.0), J_w, J, R, r, 1e9, 1e9, 2e9)
     C_s, T_sim = -12e3, 0.08 * 176.6e3
     omega = np.full(4, 40.0)
     ctrl.update(np.full(4, T_sim), omega, np.full(8, 40.0), np.full(4, C_s), np.full(8, -25.0))
@@ -42,7 +44,7 @@ def test_continuous_part_makes_the_rig_wheel_follow_the_virtual_one():
 
 
 def test_discontinuous_part_pushes_towards_the_virtual_speed():
-    ctrl = RollerControllers(ControllerParams(continuous_part=False), J_w, J, R, r, 38500, 100, 141)
+    ctrl = RollerControllers(replace(shipped_set("controller"), continuous_part=False), J_w, J, R, r, 38500, 100, 141)
     # rig wheel faster than the virtual one: positive u (decelerates the wheel)
     ctrl.update(np.zeros(4), np.full(4, 40.0), np.full(8, 40.5), np.zeros(4), np.full(8, -25.0))
     assert np.all(ctrl.u == pytest.approx(2e4))
@@ -55,8 +57,8 @@ def test_discontinuous_part_pushes_towards_the_virtual_speed():
 def test_estimator_recovers_the_torque_of_a_known_motion():
     """Roller decelerating at a constant rate under a known contact force: C_hat = J_w dw/dt - T r."""
     dt = 2e-4
-    sens = RigSensors(SensorParams(encoder_bits=24, load_cell_noise_N=0.0), seed=1)
-    est = TorqueEstimator(EstimatorParams(), R, r, J_w, dt)
+    sens = RigSensors(replace(shipped_set("rig").sensors, encoder_bits=24, load_cell_noise_N=0.0), seed=1)
+    est = TorqueEstimator(shipped_set("estimator"), R, r, J_w, dt)
     omega_r0, alpha_r = -30.0, 20.0                       # rad/s, rad/s^2 (roller slows down)
     T_c = 8000.0
     theta = lambda t: omega_r0 * t + 0.5 * alpha_r * t * t
@@ -73,16 +75,16 @@ def test_estimator_recovers_the_torque_of_a_known_motion():
 
 
 def test_encoder_is_absolute_and_quantised():
-    sens = RigSensors(SensorParams(encoder_bits=10, load_cell_noise_N=0.0), seed=0)
+    sens = RigSensors(replace(shipped_set("rig").sensors, encoder_bits=10, load_cell_noise_N=0.0), seed=0)
     q = 2 * math.pi / 1024
     sens.sample(np.full(8, 7.0), np.zeros(8), np.zeros(8))
     assert sens.theta[0] == pytest.approx(math.floor((7.0 - 2 * math.pi) / q) * q)
 
 
 def test_load_cell_noise_is_seeded():
-    a = RigSensors(SensorParams(load_cell_noise_N=50.0), seed=3)
-    b = RigSensors(SensorParams(load_cell_noise_N=50.0), seed=3)
-    c = RigSensors(SensorParams(load_cell_noise_N=50.0), seed=4)
+    a = RigSensors(replace(shipped_set("rig").sensors, load_cell_noise_N=50.0), seed=3)
+    b = RigSensors(replace(shipped_set("rig").sensors, load_cell_noise_N=50.0), seed=3)
+    c = RigSensors(replace(shipped_set("rig").sensors, load_cell_noise_N=50.0), seed=4)
     xs = []
     for s in (a, b, c):
         s.sample(np.zeros(8), np.zeros(8), np.zeros(8))

@@ -3,8 +3,10 @@
 import dataclasses
 import importlib
 import re
+import tomllib
 
 import pytest
+from conftest import shipped_file_with
 
 from cdso_twin import MODELS_DIR, SCENARIOS_DIR
 from cdso_twin.params import ParameterError, apply_overrides, load, read_toml
@@ -57,11 +59,23 @@ def _write(tmp_path, name, text):
     ("omega_base_rad_s = 200.0\n", "omega_base_rad_s", "must not exceed omega_max_rad_s"),
 ])
 def test_bad_rig_file_names_file_and_key(tmp_path, text, key, reason):
-    p = _write(tmp_path, "rig.toml", text)
+    p = _write(tmp_path, "rig.toml", shipped_file_with("cdso_rig", tomllib.loads(text)))   # one key changed
     with pytest.raises(ParameterError) as exc:
         load(RigParams, p)
     msg = str(exc.value)
     assert str(p) in msg and f"'{key}'" in msg and reason in msg
+
+
+def test_a_rig_file_lacking_a_key_names_file_and_key(tmp_path):
+    """Every physical value must be in the file: there is no default to fall back on."""
+    text = (MODELS_DIR / "cdso_rig.toml").read_text(encoding="utf-8")
+    p = _write(tmp_path, "rig.toml", re.sub(r"(?m)^r_r_m\s*=.*$", "", text))
+    with pytest.raises(ParameterError) as exc:
+        load(RigParams, p)
+    assert str(exc.value) == f"{p}: 'r_r_m': missing (no default)"
+    p = _write(tmp_path, "rig.toml", re.sub(r"(?m)^encoder_bits\s*=.*$", "", text))
+    with pytest.raises(ParameterError, match=r"rig.toml: 'sensors.encoder_bits': missing \(no default\)$"):
+        load(RigParams, p)
 
 
 def test_unknown_key_suggests_the_close_name(tmp_path):

@@ -2,13 +2,13 @@
 
 import numpy as np
 import pytest
+from conftest import shipped_set
 
-from cdso_twin.rig import RigParams
 from cdso_twin.rig_reduced import ReducedRigPlant
 from cdso_twin.solver import SolverSettings
-from cdso_twin.vehicle import G_ACC, VehicleParams
+from cdso_twin.vehicle import G_ACC
 
-RIG, VEH = RigParams(), VehicleParams()
+RIG, VEH = shipped_set("rig"), shipped_set("vehicle")
 DT = 2e-4
 
 

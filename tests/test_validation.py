@@ -11,8 +11,7 @@ import pytest
 from cdso_twin import SCENARIOS_DIR
 from cdso_twin.adhesion import AdhesionParams
 from cdso_twin.cli import main
-from cdso_twin.params import ParameterError, Validated, from_mapping, load, read_toml
-from cdso_twin.rig import RigParams
+from cdso_twin.params import ParameterError, Validated, from_mapping, load, read_toml, to_dict
 from cdso_twin.safety import MonitorLimits, SafetyParams
 from cdso_twin.scenario import (
     MODEL_KINDS,
@@ -40,6 +39,13 @@ def _instances(obj, out):
         for f in dataclasses.fields(obj):
             _instances(getattr(obj, f.name), out)
     return out
+
+
+def _table(kind, over=None):
+    """The shipped set of ``kind`` as a TOML table, ``over`` deep-merged into it."""
+    from cdso_twin.scenario import _deep_merge
+
+    return _deep_merge(to_dict(getattr(SC, kind)), over or {})
 
 
 INSTANCES = _instances(SC.spec, {})
@@ -147,13 +153,13 @@ def test_direct_construction_is_checked_like_the_file():
     with pytest.raises(ParameterError, match=r"^AdhesionParams: 'mu_c': must be >= 0.0, got -0.5$"):
         dataclasses.replace(SC.adhesion, mu_c=-0.5)
     with pytest.raises(ParameterError, match="'r_r_m': must be > 0.0, got 0.0"):
-        RigParams(r_r_m=0)
+        dataclasses.replace(SC.rig, r_r_m=0)
     with pytest.raises(ParameterError, match="'mu_c': must be finite"):
-        AdhesionParams(mu_c=math.nan)
+        dataclasses.replace(SC.adhesion, mu_c=math.nan)
     with pytest.raises(ParameterError, match="'k_S': Polach requires k_S <= k_A"):
         dataclasses.replace(SC.adhesion.patch, k_S=0.5, k_A=0.3)      # the class's own _check runs too
     with pytest.raises(ParameterError, match="'invalid': must not be below degraded"):
-        Thresholds(0.1, 0.05)
+        Thresholds(degraded=0.1, invalid=0.05)
     with pytest.raises(ParameterError, match="'encoder_bits': must be >= 8"):
         dataclasses.replace(SC.rig, sensors=dataclasses.replace(SC.rig.sensors, encoder_bits=4))
     with pytest.raises(ParameterError, match="'sensors': must be a SensorParams"):
@@ -167,28 +173,43 @@ def test_construction_normalises_ints_to_floats():
 
 def test_from_mapping_names_the_file_and_the_dotted_key():
     with pytest.raises(ParameterError) as exc:
-        from_mapping(VehicleParams, {"m_w_kg": -5.0}, "models/e464.toml", prefix="vehicle")
+        from_mapping(VehicleParams, _table("vehicle", {"m_w_kg": -5.0}), "models/e464.toml", prefix="vehicle")
     assert str(exc.value) == "models/e464.toml: 'vehicle.m_w_kg': must be > 0.0, got -5.0"
     with pytest.raises(ParameterError) as exc:                 # the class's _check, through from_mapping
-        from_mapping(AdhesionParams, {"patch": {"k_A": 0.3, "k_S": 0.5}}, "s.toml", prefix="adhesion")
+        from_mapping(AdhesionParams, _table("adhesion", {"patch": {"k_A": 0.3, "k_S": 0.5}}), "s.toml",
+                     prefix="adhesion")
     assert str(exc.value) == "s.toml: 'adhesion.patch.k_S': Polach requires k_S <= k_A, got k_S=0.5 > k_A=0.3"
     with pytest.raises(ParameterError) as exc:                 # a nested section's _check
-        from_mapping(ValidityParams, {"speed_tracking": {"degraded": 0.1, "invalid": 0.05}}, "v.toml", "validity")
+        from_mapping(ValidityParams, _table("validity", {"speed_tracking": {"degraded": 0.1, "invalid": 0.05}}),
+                     "v.toml", "validity")
     assert str(exc.value) == "v.toml: 'validity.speed_tracking.invalid': must not be below degraded (0.1)"
 
 
 def test_a_file_error_keeps_its_line_number(tmp_path):
-    p = tmp_path / "veh.toml"
-    p.write_text("name = 'x'\nhalf_wheelbase_m = 4.0\n")
+    p = tmp_path / "veh.toml"                                 # the shipped set, half_wheelbase_m on line 2
+    rest = {k: v for k, v in to_dict(SC.vehicle).items() if k not in ("name", "half_wheelbase_m")}
+    p.write_text("name = 'x'\nhalf_wheelbase_m = 4.0\n" + "".join(f"{k} = {v!r}\n" for k, v in rest.items()))
     with pytest.raises(ParameterError) as exc:
         load(VehicleParams, p)
     assert str(exc.value) == f"{p}, line 2: 'half_wheelbase_m': must be smaller than half_pivot_distance_m"
 
 
-def test_nested_sections_take_their_defaults():
-    assert from_mapping(ValidityParams, {}) == ValidityParams()
-    p = from_mapping(SafetyParams, {"derailment_quotient": {"warn": 0.5}})
-    assert p.derailment_quotient == MonitorLimits(0.5, 0.9, 0.05)
+def test_a_set_file_must_give_every_key_and_section():
+    """No physical value has a default: a parameter-set table lacking a key or a nested section is
+    refused, naming the key (the TOML sets are the only copy, docs/parameters.md)."""
+    with pytest.raises(ParameterError, match=r"^v.toml: 'speed_tracking': missing \(no default\)$"):
+        from_mapping(ValidityParams, {}, "v.toml")
+    table = _table("safety")
+    del table["derailment_quotient"]["trip"]
+    with pytest.raises(ParameterError, match=r"^s.toml: 'derailment_quotient.trip': missing \(no default\)$"):
+        from_mapping(SafetyParams, table, "s.toml")
+    assert from_mapping(SafetyParams, _table("safety")) == SC.safety
+
+
+def test_a_partial_override_section_takes_the_rest_from_the_shipped_set():
+    p = load_scenario(NOMINAL, ["safety.derailment_quotient.warn=0.5"]).safety
+    assert p.derailment_quotient == dataclasses.replace(SC.safety.derailment_quotient, warn=0.5)
+    assert p.derailment_quotient == MonitorLimits(warn=0.5, trip=0.9, persist_s=0.05)
 
 
 def test_a_scenario_rebuilt_by_replace_is_checked():

@@ -7,13 +7,14 @@ import math
 import h5py
 import numpy as np
 import pytest
+from conftest import shipped_set
 
 from cdso_twin import SCENARIOS_DIR, safety as S
 from cdso_twin.cli import main
 from cdso_twin.hil import HILLoop
 from cdso_twin.output import read_run, write_run
 from cdso_twin.scenario import load_scenario
-from cdso_twin.validity import CRITERIA, ValidityParams, evaluate
+from cdso_twin.validity import CRITERIA, evaluate
 
 NOMINAL = SCENARIOS_DIR / "nominal_braking.toml"
 R_W = 0.445
@@ -33,7 +34,7 @@ def _clean_signals(n: int = 2001, t_end: float = 20.0) -> dict:
 
 
 def _verdict(s, p=None, t_end=20.0):
-    return evaluate(s, p or ValidityParams(), transient_s=1.0, t_end=t_end, C_demand_Nm=-19000.0, r_w=R_W, **RIG)
+    return evaluate(s, p or shipped_set("validity"), transient_s=1.0, t_end=t_end, C_demand_Nm=-19000.0, r_w=R_W, **RIG)
 
 
 def test_clean_run_is_valid():
@@ -47,7 +48,7 @@ def _perturb(kind: str, level: str) -> dict:
     """Signals that exceed one criterion's `level` threshold and stay below every other one."""
     s = _clean_signals()
     t = s["t"]
-    p = ValidityParams()
+    p = shipped_set("validity")
     th = getattr(p, kind)
     x = 1.2 * (th.degraded if level == "degraded" else th.invalid)
     k = np.searchsorted(t, 10.0)                                  # one sample, mid-run
@@ -256,7 +257,7 @@ def test_3d_kernel_flange_and_derailment_monitors():
     """The 3D monitors on a synthetic contact state: wheel 2L on its flange at 70 deg."""
     from cdso_twin.contact.wheel_roller import D, DIAG_SIZE, ND
     from cdso_twin.rig3d import _SUP_IDX, NRES, R_FY, R_NC
-    p = S.SafetyParams()
+    p = shipped_set("safety")
     lim = S.limits_array(p, "3d", 2e-4)
     work = np.zeros((S.N_VALUES, S.N_WORK))
     c = np.array([38500.0, 100.0, 141.0, 1.6e7, 1e5, 2.5e5, 2.78, 88290.0, 0.3, math.tan(math.radians(70)), 4e5])

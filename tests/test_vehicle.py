@@ -1,19 +1,20 @@
 """Virtual vehicle (paper 3.2): statics, load transfer, closed-form stopping, integration accuracy."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
+from conftest import shipped_set
 
-from cdso_twin.adhesion import AdhesionParams
 from cdso_twin.vehicle import (
     G_ACC,
-    VehicleParams,
     VirtualVehicle,
     ideal_stopping_distance,
     static_equilibrium,
     wheel_speed_update,
 )
 
-P = VehicleParams()
+P = shipped_set("vehicle")
 V0 = 80 / 3.6
 
 
@@ -24,7 +25,7 @@ def test_static_loads_sum_to_weight():
 
 
 def test_at_rest_the_loads_stay_put():
-    veh = VirtualVehicle(P, AdhesionParams(), 2e-4, 0.0)
+    veh = VirtualVehicle(P, shipped_set("adhesion"), 2e-4, 0.0)
     for _ in range(2000):
         veh.update(np.zeros(4))
     assert veh.N_cs.sum() == pytest.approx(P.mass_kg * G_ACC, rel=1e-3)
@@ -44,7 +45,7 @@ def _brake(dt, C_brake, adhesion, t_end=None, v0=V0):
 
 
 def test_braking_loads_the_front_wheelsets():
-    veh, hist = _brake(2e-4, 12e3, AdhesionParams(tau_m_per_J=0.0, mu_c=0.15, mu_rec=0.15), t_end=5.0)
+    veh, hist = _brake(2e-4, 12e3, replace(shipped_set("adhesion"), tau_m_per_J=0.0, mu_c=0.15, mu_rec=0.15), t_end=5.0)
     N = veh.N_cs
     assert N[0] > N[1] and N[2] > N[3]                # within each bogie
     assert N[0] + N[1] > N[2] + N[3]                  # front bogie over rear bogie
@@ -53,7 +54,7 @@ def test_braking_loads_the_front_wheelsets():
 
 def test_constant_adhesion_stopping_distance_matches_closed_form():
     """lambda held at 0, WSP off, brake demand below adhesion: s = v0^2 / (2 a)."""
-    adh = AdhesionParams(tau_m_per_J=0.0, mu_c=0.15, mu_rec=0.15)
+    adh = replace(shipped_set("adhesion"), tau_m_per_J=0.0, mu_c=0.15, mu_rec=0.15)
     C_brake = 0.08 * P.mass_kg * G_ACC / 4 * P.r_w_m          # adhesion demand 0.08 < 0.15
     veh, _ = _brake(2e-4, C_brake, adh)
     s_ref = ideal_stopping_distance(P, V0, C_brake)
@@ -65,7 +66,7 @@ def test_integration_error_against_a_ten_times_finer_step():
 
     Measured: relative differences ~1e-6 in omega_ws, N_cs and distance after 4 s.
     """
-    adh = AdhesionParams()
+    adh = shipped_set("adhesion")
     C_brake = 9.5e3                       # adhesion demand 0.12: between mu_c and mu_rec
     a, ha = _brake(2e-4, C_brake, adh, t_end=4.0)
     b, hb = _brake(2e-5, C_brake, adh, t_end=4.0)
@@ -82,5 +83,5 @@ def test_locked_wheel_does_not_reverse():
     assert wheel_speed_update(0.0, -1e4, 100.0, 0.445, 2e-4 / 160) == 0.0
     # a traction (positive) torque is applied as it is
     assert wheel_speed_update(0.0, 800.0, 0.0, 0.445, 2e-4 / 160) == pytest.approx(1e-3)
-    veh, hist = _brake(2e-4, 30e3, AdhesionParams(), v0=1.0)
+    veh, hist = _brake(2e-4, 30e3, shipped_set("adhesion"), v0=1.0)
     assert np.all(hist[:, 1:5] >= 0.0)

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import shipped_set
 
 from cdso_twin import MODELS_DIR
 from cdso_twin.params import ParameterError, load
@@ -19,7 +21,7 @@ DT = 1.0 / 5000.0    # s
 
 
 def run(omega: np.ndarray, C: np.ndarray | float = C_DEMAND, dt: float = DT,
-        p: WSPParams = WSPParams()) -> dict[str, np.ndarray]:
+        p: WSPParams = shipped_set("wsp")) -> dict[str, np.ndarray]:
     """Drive a WSP with prescribed speeds ``omega`` (ticks, 4) rad/s; return the output histories."""
     n_t = omega.shape[0]
     C = np.broadcast_to(np.asarray(C, dtype=float), omega.shape).copy()
@@ -85,7 +87,7 @@ def test_a_slide_never_applies_the_brake(S, D, A):
 # --------------------------------------------------------------------------- parameters
 
 def test_default_file_matches_dataclass_defaults():
-    assert load(WSPParams, MODELS_DIR / "wsp_default.toml") == WSPParams()
+    assert load(WSPParams, MODELS_DIR / "wsp_default.toml") == shipped_set("wsp")
 
 
 @pytest.mark.parametrize("text, key", [
@@ -98,8 +100,10 @@ def test_default_file_matches_dataclass_defaults():
     ("activity_gap = 5.0", "activity_gap"),          # not shorter than periodic_after
 ])
 def test_bad_parameter_names_the_key(tmp_path, text, key):
-    path = tmp_path / "wsp.toml"
-    path.write_text(text + "\n")
+    path = tmp_path / "wsp.toml"                  # the shipped set with the one key changed
+    lines = (MODELS_DIR / "wsp_default.toml").read_text().splitlines()
+    lines = [ln for ln in lines if ln.split("=")[0].strip() != key]
+    path.write_text("\n".join(lines + [text]) + "\n")
     with pytest.raises(ParameterError) as err:
         load(WSPParams, path)
     assert err.value.key == key
@@ -151,7 +155,7 @@ def test_slide_triggers_release_then_reapply():
     assert np.all(np.diff(mag[k_apply:]) >= 0.0)            # re-applied ...
     assert mag[-1] > 0.99 * abs(C_DEMAND)                   # ... back to the demand
     rate = np.diff(mag) / DT                                # valves: limited rates
-    p = WSPParams()
+    p = shipped_set("wsp")
     assert rate.max() <= p.fill_rate_max * (1 + 1e-9) and rate.min() >= -p.dump_rate_max * (1 + 1e-9)
     assert rate.max() > 0.99 * p.fill_rate_max and rate.min() < -0.99 * p.dump_rate_max
     ref = run(slide_speeds(t, decel=0.0))                   # the other wheelsets are unaffected
@@ -170,7 +174,7 @@ def test_no_release_near_standstill():
 def test_disabled_is_pass_through():
     t = np.arange(int(3.0 / DT)) * DT
     C = C_DEMAND * (1.0 + 0.5 * np.sin(3.0 * t))[:, None] * np.ones((1, 4))
-    out = run(slide_speeds(t, t0=0.5), C, p=WSPParams(enabled=False))
+    out = run(slide_speeds(t, t0=0.5), C, p=replace(shipped_set("wsp"), enabled=False))
     np.testing.assert_array_equal(out["C_s"], C)
     assert not out["sliding"].any()
 
@@ -188,10 +192,10 @@ def test_vref_follows_fastest_wheel_and_is_rate_limited():
     np.testing.assert_allclose(out["V_ref"][:k], v[:k].max(axis=1), atol=1e-9)
     np.testing.assert_allclose(out["a_ref"][k], -A_TRAIN, atol=0.01)
     fall = np.diff(out["V_ref"][int(2.0 / DT):]) / DT
-    np.testing.assert_allclose(fall[10:], -WSPParams().vref_decel_max, rtol=1e-6)
-    assert out["a_ref"][-1] == pytest.approx(-WSPParams().vref_decel_max, abs=0.05)
+    np.testing.assert_allclose(fall[10:], -shipped_set("wsp").vref_decel_max, rtol=1e-6)
+    assert out["a_ref"][-1] == pytest.approx(-shipped_set("wsp").vref_decel_max, abs=0.05)
     rise = run(np.where(t[:, None] > 1.0, 1.1, 1.0) * v / R_W)  # a 10 % speed jump
-    assert np.diff(rise["V_ref"]).max() / DT <= WSPParams().vref_accel_max * (1 + 1e-9)
+    assert np.diff(rise["V_ref"]).max() / DT <= shipped_set("wsp").vref_accel_max * (1 + 1e-9)
 
 
 # --------------------------------------------------------------------------- periodic release
@@ -204,7 +208,7 @@ def periodic_windows(cmd: np.ndarray) -> list[tuple[int, int]]:
 
 
 def test_periodic_release_after_persistent_sliding_is_staggered():
-    p = WSPParams()
+    p = shipped_set("wsp")
     t = np.arange(int(10.0 / DT)) * DT
     v = np.repeat(train_speed(t)[:, None], 4, axis=1)
     t0 = 1.0
@@ -274,9 +278,9 @@ def brake_closed_loop(p: WSPParams, t_end: float = 5.0, dt: float = DT) -> dict[
 
 
 def test_closed_loop_wsp_prevents_wheel_lock():
-    without = brake_closed_loop(WSPParams(enabled=False), t_end=2.0)
+    without = brake_closed_loop(replace(shipped_set("wsp"), enabled=False), t_end=2.0)
     assert (R_W * without["omega"][-1] < 0.2 * without["v"][-1]).all()   # locked (fails without WSP)
-    hist = brake_closed_loop(WSPParams())
+    hist = brake_closed_loop(shipped_set("wsp"))
     slip = 1.0 - R_W * hist["omega"] / hist["v"][:, None]
     assert slip.max() < 0.35                                              # never near locking
     # The four identical wheelsets slide together, so V_ref drifts low at vref_decel_max until the
