@@ -339,3 +339,35 @@ def test_an_undersized_axial_link_trips_its_rating_on_the_3d_plant():
     assert res.status == "tripped" and _trips(res) == {"axial_link_force"}, (res.status, res.error)
     trip = [e for e in res.events if e["level"] == b"trip"][0]
     assert trip["place"] in (b"front link", b"rear link") and trip["value"] > 1.0
+
+
+# ------------------------------------------------------------------ the 3D wheel monitors on the plant
+
+def test_a_wheelset_pressed_to_its_flange_root_warns_lateral_displacement_on_the_3d_plant():
+    """A 10 mm offset with a stiff lateral secondary suspension presses the left wheels onto their
+    flange roots (tests/test_rig3d.py): the wheelsets sit beyond 6 mm, the lateral-displacement
+    monitor warns at every wheelset; nothing trips (the flange root is at 23-26 deg, below the 45 deg
+    of a flange contact, and Y/Q stays far below Nadal's limit)."""
+    res = _run("3d", ["test.y_disp_m=0.01", "vehicle_3d.k_sy_N_m=3e7", "test.max_time_s=0.3"])
+    warned = {(e["monitor"], e["place"]) for e in res.events if e["level"] == b"warn"}
+    assert {m for m, _ in warned} == {b"lateral_displacement"}
+    assert {p for _, p in warned} == {b"wheelset 1", b"wheelset 2", b"wheelset 3", b"wheelset 4"}
+    assert _trips(res) == set()
+    m = res.summary
+    assert 0.006 < m["peak_lateral_displacement"] < 0.0065
+    assert m["peak_flange_contact"] == 0.0 and m["peak_derailment_quotient"] < 0.3
+
+
+@pytest.mark.parametrize("monitor, sets", [
+    # the wheel-contact monitors fed by the 3D plant's real contact state, with limits below what
+    # the nominal test reaches (a real flange climb still makes the 3D solver fail: docs/contact.md)
+    ("wheel_unloading", ["safety.wheel_unloading.warn=0.03", "safety.wheel_unloading.trip=0.05"]),
+    ("lateral_displacement", ["test.y_disp_m=0.01", "vehicle_3d.k_sy_N_m=3e7",
+                              "safety.lateral_displacement.trip=0.006"]),
+    ("derailment_quotient", ["test.y_disp_m=0.01", "vehicle_3d.k_sy_N_m=3e7", "safety.lateral_displacement.warn=0.01",
+                             "safety.lateral_displacement.trip=0.01", "safety.derailment_quotient.warn=0.05",
+                             "safety.derailment_quotient.trip=0.08", "safety.derailment_quotient.persist_s=0.0"]),
+])
+def test_3d_wheel_monitors_trip_on_the_plants_contact_state(monitor, sets):
+    res = _run("3d", [*sets, "test.max_time_s=0.5"])
+    assert res.status == "tripped" and _trips(res) == {monitor}, (res.status, res.error, _trips(res))
