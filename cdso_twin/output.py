@@ -149,37 +149,21 @@ def git_info(root: str | Path | None = None) -> tuple[str, str]:
 def profile_files(sc) -> dict[str, dict[str, str]]:
     """The rig's wheel and roller profiles by name (an absolute path reduced to its file name)
     with the sha256 of their file ('' for the built-in standard profiles S1002 and 60E1, or a file
-    that cannot be found)."""
+    that cannot be found; the file is looked up as the plant looks it up, cdso_twin.resources)."""
+    from .resources import find_profile, is_builtin_profile
     from .scenario import file_sha256
 
     out = {}
-    c3 = getattr(sc.rig, "contact3d", None)
     for key in ("wheel_profile", "roller_profile"):
-        ref = str(getattr(c3, key, "") or "")
-        if not ref:
-            continue
+        ref = str(getattr(sc.rig.contact3d, key))
         sha = ""
-        if ref not in ("S1002", "60E1"):
-            sha = file_sha256(_profile_path(ref))
+        if not is_builtin_profile(ref):
+            path = Path(ref) if Path(ref).is_absolute() else find_profile(ref)[0]
+            sha = file_sha256(path) if path is not None else ""
             if Path(ref).is_absolute():
                 ref = Path(ref).name
         out[f"rig.contact3d.{key}"] = {"name": ref, "sha256": sha}
     return out
-
-
-def _profile_path(ref: str) -> Path:
-    p = Path(ref)
-    if p.is_absolute():
-        return p
-    try:
-        from .resources import find_profile
-        found, _ = find_profile(ref)
-        if found is not None:
-            return Path(found)
-    except ImportError:
-        pass
-    from . import MODELS_DIR
-    return MODELS_DIR / p
 
 
 def provenance(sc=None) -> dict[str, str]:

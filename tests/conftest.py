@@ -1,9 +1,10 @@
 """Shared fixtures: the tests run on the shipped parameter sets, read from models/*.toml.
 
 The TOML sets are the only copy of every physical value (docs/parameters.md): the parameter
-dataclasses have no defaults for them. A test takes a set from here (``rig``, ``vehicle``,
-``adhesion``, ... fixtures, or :func:`shipped_set` at module level) and varies a value with
-``dataclasses.replace(adhesion, mu_c=0.06)``; an edit of a shipped file reaches every test.
+dataclasses have no defaults for them. A test takes a set from here (the ``shipped`` fixture's
+``shipped.rig``, ``shipped.adhesion``, ..., or :func:`shipped_set` at module level) and varies a
+value with ``dataclasses.replace(shipped.adhesion, mu_c=0.06)``; an edit of a shipped file reaches
+every test.
 """
 
 import functools
@@ -44,51 +45,6 @@ def shipped_set(kind: str):
 def shipped():
     """The Scenario of the shipped nominal braking scenario."""
     return shipped_scenario()
-
-
-@pytest.fixture(scope="session")
-def rig(shipped):
-    return shipped.rig
-
-
-@pytest.fixture(scope="session")
-def vehicle(shipped):
-    return shipped.vehicle
-
-
-@pytest.fixture(scope="session")
-def controller(shipped):
-    return shipped.controller
-
-
-@pytest.fixture(scope="session")
-def estimator(shipped):
-    return shipped.estimator
-
-
-@pytest.fixture(scope="session")
-def wsp(shipped):
-    return shipped.wsp
-
-
-@pytest.fixture(scope="session")
-def adhesion(shipped):
-    return shipped.adhesion
-
-
-@pytest.fixture(scope="session")
-def vehicle_3d(shipped):
-    return shipped.vehicle_3d
-
-
-@pytest.fixture(scope="session")
-def validity(shipped):
-    return shipped.validity
-
-
-@pytest.fixture(scope="session")
-def safety(shipped):
-    return shipped.safety
 
 
 def _toml_value(v) -> str:

@@ -38,7 +38,8 @@ def _copy_of_the_shipped_sets(tmp_path, edits):
     return scenario
 
 
-def test_an_edit_of_a_shipped_file_reaches_the_fixtures(tmp_path, shipped, vehicle):
+def test_an_edit_of_a_shipped_file_reaches_the_fixtures(tmp_path, shipped):
+    vehicle = shipped.vehicle
     assert shipped.sources["vehicle"] == str(ROOT / "models" / "e464.toml")      # the fixtures read models/
     scenario = _copy_of_the_shipped_sets(tmp_path, {"e464": (r"^m_carbody_kg\s*=.*$", "m_carbody_kg = 50000.0"),
                                                     "cdso_rig": (r"^J_mot_kgm2\s*=.*$", "J_mot_kgm2 = 300.0")})
@@ -62,8 +63,8 @@ def test_a_shipped_file_lacking_a_key_is_refused_with_the_file_and_the_key(tmp_p
     assert str(exc.value) == f"{tmp_path / 'models' / 'cdso_rig.toml'}: 'r_r_m': missing (no default)"
 
 
-def test_the_fixtures_are_the_shipped_sets(shipped, rig, adhesion, safety):
-    assert rig is shipped.rig and adhesion is shipped.adhesion and safety is shipped_set("safety")
+def test_the_fixtures_are_the_shipped_sets(shipped):
+    assert shipped.rig is shipped_set("rig") and shipped.safety is shipped_set("safety")
     for kind in MODEL_KINDS:
         assert shipped.sources[kind].startswith(str(ROOT / "models"))
 
