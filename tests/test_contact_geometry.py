@@ -125,26 +125,41 @@ def _random_state(rng, side, rail):
     return pos, rv, vel, wb, om
 
 
+@pytest.mark.parametrize("zone", [(14.0, 18.0), None], ids=["flange-strips", "points-only"])
 @pytest.mark.parametrize("side,r_roller,friction", [("left", 0.725, "dry"), ("right", 0.725, "wet"),
                                                     ("left", math.inf, "dry"), ("right", math.inf, "wet")])
-def test_hot_path_equals_reference(side, r_roller, friction):
-    pair = WheelRollerPair(side=side, r_roller=r_roller, friction=friction, damping=2e4)
+def test_hot_path_equals_reference(side, r_roller, friction, zone):
+    """The hot path against the reference (:mod:`cdso_twin.contact.reference`), in random states
+    that include deep flange contacts: with the flange zone's strips (the default) and with Hertz
+    points everywhere (``flange_zone_deg=None``)."""
+    pair = WheelRollerPair(side=side, r_roller=r_roller, friction=friction, damping=2e4, flange_zone_deg=zone)
     ref = ReferenceContact(pair)
     rng = np.random.default_rng(7 if side == "left" else 8)
-    n_contacts = 0
+    n_contacts = n_strips = 0
     for _ in range(8):
         pos, rv, vel, wb, om = _random_state(rng, side, math.isinf(r_roller))
         buf = np.zeros(DIAG_SIZE)
         hot = pair.evaluate(pos, rv, vel, wb, om, out=buf)
         slow, cts = ref.forces(pos, rv, vel, wb, om)
-        assert int(sum(buf[k * ND] for k in range(NCONT))) == len(cts)
-        n_contacts += len(cts)
+        points = [c for c in cts if not c.get("strip")]
+        strips = [c for c in cts if c.get("strip")]
+        blocks = [buf[k * ND] for k in range(NCONT)]
+        assert blocks[:len(points)] == [1.0] * len(points)             # the points first, then strips
+        assert set(blocks[len(points):]) <= {0.0, 2.0}
+        n_contacts += len(points)
+        n_strips += len(strips)
         scale = max(np.max(np.abs(slow)), 1e-300)
         assert np.max(np.abs(hot - slow)) <= 1e-9 * scale, (pos, rv)
-        for k, c in enumerate(cts):
+        for k, c in enumerate(points):
             assert buf[k * ND + D["N"]] == pytest.approx(c["N"], rel=1e-9)
             assert buf[k * ND + D["xi"]] == pytest.approx(c["xi"], rel=1e-9, abs=1e-12)
+        N_blocks = sum(buf[k * ND + D["N"]] for k in range(NCONT) if buf[k * ND] == 2.0)
+        assert N_blocks == pytest.approx(sum(c["N"] for c in strips), rel=1e-9, abs=1e-9)
     assert n_contacts >= 6
+    if zone is None:
+        assert n_strips == 0
+    elif (side, r_roller) in (("right", 0.725), ("left", math.inf)):
+        assert n_strips > 30                            # these seeds put wheels on their flanges
 
 
 def test_force_user_function_interface():

@@ -26,7 +26,7 @@ def test_public_names_still_importable_from_wheel_roller():
         wheel_roller_kernel,
         wheel_roller_kernel_cached,
     )
-    assert (ND, NCONT, DIAG_SIZE, NCACHE) == (33, 4, 132, 25)
+    assert (ND, NCONT, DIAG_SIZE, NCACHE) == (33, 4, 132, 27)
     assert I_ESTAR == 13 and D["delta"] == 13
 
 
@@ -35,7 +35,8 @@ def test_named_indices_match_the_name_tables():
         const = "D_" + {"a": "SEMI_A", "b": "SEMI_B", "A": "CURV_A", "B": "CURV_B"}.get(name, name.upper())
         assert getattr(layout, const) == i, name
     assert detection.NCAND * detection.L_SIZE <= layout.ND
-    assert detection.C_U_SCAN + detection.NCAND == detection.NCACHE
+    assert detection.C_U_SCAN + detection.NCAND == detection.C_ZLO       # then the flange zone's u-range
+    assert detection.C_ZHI + 1 == detection.NCACHE
     assert kernel.NQ == 7
 
 

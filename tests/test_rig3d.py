@@ -289,14 +289,23 @@ def test_wheels_pressed_onto_the_flange_root():
         assert 0.0 < N_root < W
 
 
-@pytest.mark.xfail(reason="known limitation (docs/contact.md 'Flange contact'): up the flange to the "
-                          "gauge corner (> 45 deg) the near-conformal flange root makes contact points "
-                          "appear and vanish at full penetration; the solver fails within 0.2 s",
-                   strict=False)
 def test_wheels_pressed_onto_the_gauge_corner():
+    """Pushed harder (k_sy 1e8, k_py 5e7 N/m), the left wheels climb from the flange root towards the
+    gauge corner. With Hertz points only the solver failed here within 0.2 s (a contact born at the
+    gauge corner with 156 kN in one step); the flange zone's strips (cdso_twin.contact.strips) keep
+    the forces continuous, and the run goes on with the flank (> 45 deg) in contact."""
     loop, res = _flange_run("test.y_disp_m=0.01", "vehicle_3d.k_sy_N_m=1e8", "vehicle_3d.k_py_N_m=5e7")
     assert "diverged" not in res.error, res.error
-    assert res.signals["flange"].max() == 1.0
+    assert res.status == "failed" and "did not stop" in res.error      # only too short to stop
+    s = res.signals
+    assert s["flange"].max() == 1.0
+    assert np.all(np.isfinite(s["N_c"])) and np.all(np.isfinite(s["F_lat"]))
+    assert s["y_disp"].max() < 6.5e-3
+    from cdso_twin.contact.wheel_roller import D, NCONT, ND
+    d = loop.plant.diag
+    flank = [d[i, k * ND + D["N"]] for i in range(0, 8, 2) for k in range(NCONT)
+             if d[i, k * ND] == 2.0 and math.degrees(d[i, k * ND + D["contact_angle"]]) > 45.0]
+    assert flank and 0.0 < max(flank) < 2e4
 
 
 def test_e464_geometry_comes_from_its_sets():

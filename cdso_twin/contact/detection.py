@@ -28,7 +28,9 @@ Cache of the warm start (float64[NCACHE] per wheel, zeros at the start)
 C_R21`` the pose of the last scan (lateral and vertical position, R01 ~ -yaw, R21 ~ roll);
 ``C_NSEEDS`` number of seeds; from ``C_SEEDS`` the seeds (u, theta) as ``SEED_SIZE`` floats each
 (``SEED_U``, ``SEED_THETA``), last refined at the previous call; from ``C_U_SCAN`` the seeds' u
-at the scan.
+at the scan; ``C_ZLO, C_ZHI`` the u-range of the flange zone (:mod:`.zone`) that the scan found
+less than ``ZONE_ARM`` open, widened by one slice on each side (empty, C_ZLO > C_ZHI, if none):
+there :mod:`.strips` evaluates its strips.
 """
 
 from __future__ import annotations
@@ -41,7 +43,25 @@ from numba import njit
 
 from .frames import rotation_matrix
 from .geometry import gap_at, gap_slope_at, refine_minimum, slice_newton, write_contact
-from .layout import D_GAP, I_RC, I_RH, I_RN, I_RY0, I_SCAN, I_WH, I_WN, I_WY0, I_XC, I_YC, I_ZC, NCONT, ND
+from .layout import (
+    D_GAP,
+    I_RC,
+    I_RH,
+    I_RN,
+    I_RY0,
+    I_SCAN,
+    I_SIGMA,
+    I_WH,
+    I_WN,
+    I_WY0,
+    I_XC,
+    I_YC,
+    I_YTAPE,
+    I_ZC,
+    NCONT,
+    ND,
+)
+from .zone import I_ZS0, ZONE_ARM, has_zone
 
 #: Most local minima of the scanned gap refined per wheel (tread, flange root, flange, ...).
 NCAND = 6
@@ -58,8 +78,12 @@ SEED_U, SEED_THETA = 0, 1
 SEED_SIZE = 2
 C_SEEDS = 7
 C_U_SCAN = C_SEEDS + SEED_SIZE * NCAND
+#: the u-range of the flange zone's strips to evaluate (:mod:`.strips`; C_ZLO > C_ZHI: none), from
+#: the last scan
+C_ZLO = C_U_SCAN + NCAND
+C_ZHI = C_ZLO + 1
 #: Length of the warm start's cache of one wheel.
-NCACHE = C_U_SCAN + NCAND
+NCACHE = C_ZHI + 1
 #: scan margin of the warm start (m): every local minimum of the gap below it is kept as a seed
 CACHE_MARGIN = 1.0e-3
 #: the last scan stays valid while the wheel moves less than this laterally and vertically (m) ...
@@ -107,8 +131,11 @@ def detect_contacts(px, py, pz, rx, ry, rz, P, WT, RT, margin, out, cache):
     a gap below margin is stored there as a seed of the warm start.
     """
     R00, R01, R02, R10, R11, R12, R20, R21, R22 = rotation_matrix(rx, ry, rz)
-    ncand = _scan_candidates(px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P, WT, RT,
-                             margin, out)
+    ncand, zlo, zhi = _scan_candidates(px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P, WT, RT,
+                                       margin, out)
+    if cache.shape[0] > 0:
+        cache[C_ZLO] = zlo
+        cache[C_ZHI] = zhi
     nref = _refine_candidates(ncand, margin, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22,
                               P, WT, RT, out, cache)
     return _write_sorted(nref, margin, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22,
@@ -241,7 +268,9 @@ def _slice_gap(u, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, ex, e
 @njit(**_STEP)
 def _scan_candidates(px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P, WT, RT, margin, out):
     """Scan the wheel slices (spacing P[I_SCAN]) and put up to NCAND local minima of the gap into
-    the candidate list, sorted by their estimated gap; returns their number.
+    the candidate list, sorted by their estimated gap; returns their number and the u-range
+    (zlo, zhi) of the flange zone's slices less than ZONE_ARM open, widened by one slice (zlo > zhi:
+    none, or no flange zone).
 
     Between two slices the minimum of a gap curved like the gauge corner (strongly asymmetric
     near the cut of the head) can hide by a few 0.1 mm: candidates are accepted within ``tol``
@@ -260,6 +289,12 @@ def _scan_candidates(px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P,
     irh = 1.0 / rh
     tables = (P[I_RC] == 0.0, P[I_RC], P[I_XC], P[I_YC], P[I_ZC], wy0, wh, iwh, wn, ry0, rh, irh, rn, ymax)
     tol = 3e-4 + 0.5 * R01 * R01
+    zone = has_zone(P)
+    zs0 = P[I_ZS0] if zone else 0.0
+    sigma = P[I_SIGMA]
+    ytape = P[I_YTAPE]
+    zlo = 1e30
+    zhi = -1e30
     ncand = 0
     gm2 = _BIG  # gap two slices back
     gm1 = _BIG  # gap one slice back
@@ -269,6 +304,11 @@ def _scan_candidates(px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P,
         u = wy0 + k * hs
         g, dth = _slice_gap(u, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22,
                             ex, ey, ez, tx, ty, tz, th0, P, WT, RT, tables)
+        if zone and g < ZONE_ARM and sigma * u - ytape < zs0 + hs:
+            if u - hs < zlo:
+                zlo = u - hs
+            if u + hs > zhi:
+                zhi = u + hs
         if gm1 < gm2 and gm1 <= g:
             # minimum of the parabola through the three samples
             ge = gm1
@@ -285,7 +325,7 @@ def _scan_candidates(px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P,
         gm2 = gm1
         gm1 = g
         um1 = u
-    return ncand
+    return ncand, zlo, zhi
 
 
 @njit(**_STEP)

@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .detection import contact_points, contact_points_cached
+from .detection import NCACHE, contact_points, contact_points_cached, detect_contacts
 from .frames import rotation_matrix
 from .layout import (
     D_CURV_A,
@@ -47,6 +47,7 @@ from .layout import (
     D_NZ,
     D_P0,
     D_PHI,
+    D_S_WHEEL,
     D_SEMI_A,
     D_SEMI_B,
     D_T_LAT,
@@ -64,7 +65,9 @@ from .layout import (
     ND,
 )
 from .normal import normal_force
+from .strips import STRIP_SUMS, strip_forces, write_strip_blocks, zone_armed
 from .tangential import contact_frame, creepages, rolling_direction, rolling_speed, tangential_forces
+from .zone import has_zone, zone_weight
 
 # coordinates of the ObjectGenericODE2 (wheelset node, roller node)
 Q_X, Q_Y, Q_Z, Q_RX, Q_RY, Q_RZ, Q_ROLLER = 0, 1, 2, 3, 4, 5, 6
@@ -85,8 +88,14 @@ def wheel_roller_kernel(px, py, pz, rx, ry, rz, vx, vy, vz, wbx, wby, wbz, theta
     buf = out
     if out.shape[0] < DIAG_SIZE:
         buf = np.empty(DIAG_SIZE)
-    n = contact_points(px, py, pz, rx, ry, rz, P, WT, RT, 0.0, buf)
-    return _contact_forces(n, buf, px, py, pz, rx, ry, rz, vx, vy, vz, wbx, wby, wbz, omega_r, P, KT)
+    if has_zone(P):             # a fresh scan each call; the cache only carries its flange-zone range
+        cache = np.zeros(NCACHE)
+        n = detect_contacts(px, py, pz, rx, ry, rz, P, WT, RT, 0.0, buf, cache)
+    else:
+        cache = np.empty(0)
+        n = contact_points(px, py, pz, rx, ry, rz, P, WT, RT, 0.0, buf)
+    return _contact_forces(n, buf, px, py, pz, rx, ry, rz, vx, vy, vz, wbx, wby, wbz, omega_r, P, WT, RT, KT,
+                           cache)
 
 
 @njit(cache=True)
@@ -96,14 +105,20 @@ def wheel_roller_kernel_cached(px, py, pz, rx, ry, rz, vx, vy, vz, wbx, wby, wbz
     the same forces (to the Newton round-off of the refinement), about half the cost in steady
     running. ``out`` must hold DIAG_SIZE floats, ``cache`` NCACHE floats (zeros at the start)."""
     n = contact_points_cached(px, py, pz, rx, ry, rz, P, WT, RT, out, cache)
-    return _contact_forces(n, out, px, py, pz, rx, ry, rz, vx, vy, vz, wbx, wby, wbz, omega_r, P, KT)
+    return _contact_forces(n, out, px, py, pz, rx, ry, rz, vx, vy, vz, wbx, wby, wbz, omega_r, P, WT, RT, KT,
+                           cache)
 
 
 @njit(cache=True)
-def _contact_forces(n, buf, px, py, pz, rx, ry, rz, vx, vy, vz, wbx, wby, wbz, omega_r, P, KT):
+def _contact_forces(n, buf, px, py, pz, rx, ry, rz, vx, vy, vz, wbx, wby, wbz, omega_r, P, WT, RT, KT, cache):
     """Normal and tangential forces of the n contacts detected in buf (their force diagnostics
-    are written there), summed into the generalized forces."""
-    if n == 0:
+    are written there) and of the flange zone's strips (:mod:`.strips`, where the cache's last
+    scan armed them), summed into the generalized forces. A point at the wheel profile coordinate
+    s carries 1 - lambda(s) of its force (:func:`.zone.zone_weight`); a point in the zone
+    (lambda = 1) is dropped from the diagnostics, whose blocks then hold the points and the
+    strips' two groups."""
+    strips = zone_armed(P, cache)
+    if n == 0 and not strips:
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     R00, R01, R02, R10, R11, R12, R20, R21, R22 = rotation_matrix(rx, ry, rz)
     # angular velocity of the wheelset, global
@@ -120,8 +135,12 @@ def _contact_forces(n, buf, px, py, pz, rx, ry, rz, vx, vy, vz, wbx, wby, wbz, o
     MY = 0.0
     MZ = 0.0
     TR = 0.0
+    kept = 0
     for k in range(n):
         o = k * ND
+        lam = zone_weight(buf[o + D_S_WHEEL], P)
+        if lam >= 1.0:
+            continue
         cx = buf[o + D_X]
         cy = buf[o + D_Y]
         cz = buf[o + D_Z]
@@ -155,6 +174,10 @@ def _contact_forces(n, buf, px, py, pz, rx, ry, rz, vx, vy, vz, wbx, wby, wbz, o
                                          t1x, t1y, t1z, t2x, t2y, t2z)
         rdir = rolling_direction(vx, vz, vrx, vrz, t1x, t1z)
         T1, T2, mu = tangential_forces(xi, eta, phi, w1, w2, N, a, b, P, KT, rdir)
+        if lam > 0.0:
+            N *= 1.0 - lam
+            T1 *= 1.0 - lam
+            T2 *= 1.0 - lam
         Fx = N * nx + T1 * t1x + T2 * t2x
         Fy = N * ny + T1 * t1y + T2 * t2y
         Fz = N * nz + T1 * t1z + T2 * t2z
@@ -177,6 +200,25 @@ def _contact_forces(n, buf, px, py, pz, rx, ry, rz, vx, vy, vz, wbx, wby, wbz, o
         buf[o + D_P0] = p0
         buf[o + D_MU] = mu
         buf[o + D_K_N] = kn
+        if kept < k:                     # close the gap of a dropped point
+            for j in range(ND):
+                buf[kept * ND + j] = buf[o + j]
+        kept += 1
+    if strips:
+        sums = np.empty((2, STRIP_SUMS))
+        sFX, sFY, sFZ, sMX, sMY, sMZ, sTR = strip_forces(px, py, pz, rx, ry, rz, vx, vy, vz, wx, wy, wz, omega_r,
+                                                         P, WT, RT, KT, cache, sums)
+        FX += sFX
+        FY += sFY
+        FZ += sFZ
+        MX += sMX
+        MY += sMY
+        MZ += sMZ
+        TR += sTR
+        kept = write_strip_blocks(sums, kept, buf)
+    if kept != n:                        # the detection zeroed the blocks from n on
+        for j in range(kept * ND, DIAG_SIZE):
+            buf[j] = 0.0
     # body-frame torque: R^T M
     mbx = R00 * MX + R10 * MY + R20 * MZ
     mby = R01 * MX + R11 * MY + R21 * MZ

@@ -6,6 +6,12 @@ law; everything else is written again with numpy vectors and scipy: the rotation
 minimum of the radial gap over the wheel circle by root finding, then the local minima of that
 envelope over u by root finding on its derivative), Hertz (``ellipk``/``ellipe`` and a root
 search for the load that gives the penetration) and Kalker (``numpy.interp``).
+
+The flange zone (:mod:`.zone`, :mod:`.strips`) is written again as well: the point contacts
+weighted by 1 - lambda(s), and every strip of the fixed grid in the zone whose exact envelope gap
+is negative, with Hertz from :func:`.hertz.hertz_from_load` and the strip's tangential force by
+quadrature of Kalker's simplified theory along the strip, min(c (alpha - x), mu p(x)), instead of
+the closed form.
 """
 
 from __future__ import annotations
@@ -32,18 +38,23 @@ from .layout import (
     I_RH,
     I_RN,
     I_RY0,
+    I_SIGMA,
     I_VMIN,
     I_WH,
     I_WN,
     I_WY0,
     I_XC,
     I_YC,
+    I_YTAPE,
     I_ZC,
     NCONT,
 )
 from .normal import DAMPING_RAMP
 from .polach import falling_friction, polach_forces
+from .strips import EDGE
+from .tangential import I_TKF, I_TLAW
 from .wheel_roller import WheelRollerPair
+from .zone import I_ZH, I_ZS0, I_ZS1, N_PARAMS_ZONE
 
 
 def _ppoly(y0, h, n, table):
@@ -203,8 +214,98 @@ class ReferenceContact:
         h = hertz_from_load(N, A, B, Es)
         return N, h.a, h.b
 
+    def zone_weight(self, u):
+        """lambda of the flange zone at the wheel's lateral coordinate u (0 without a zone)."""
+        P = self.P
+        if P.shape[0] < N_PARAMS_ZONE or P[I_ZH] <= 0.0:
+            return 0.0
+        s = P[I_SIGMA] * u - P[I_YTAPE]
+        x = min(max((P[I_ZS0] - s) / (P[I_ZS0] - P[I_ZS1]), 0.0), 1.0)
+        return x * x * (3.0 - 2.0 * x)
+
+    def _kinematics(self, X, n, p, v, w, omega_r):
+        """(rel, t1, t2, V, xi, eta, phi, mu) at the contact point X with normal n."""
+        P = self.P
+        ey = np.array([0.0, 1.0, 0.0])
+        t1 = np.cross(ey, n)
+        t1 /= np.linalg.norm(t1)
+        t2 = np.cross(n, t1)
+        v_w = v + np.cross(w, X - p)
+        om = 0.0 if self.rail else omega_r
+        v_r = np.cross(om * ey, X - self.axis)
+        rel = v_w - v_r
+        V = max(abs((v - v_r) @ t1), P[I_VMIN])
+        xi, eta = rel @ t1 / V, rel @ t2 / V
+        phi = (w - om * ey) @ n / V
+        mu = falling_friction(P[I_MU0], P[I_FA], P[I_FB], math.hypot(rel @ t1, rel @ t2))
+        return rel, t1, t2, V, xi, eta, phi, mu
+
+    def strips(self, pos, rotvec, vel, omega_body, omega_r):
+        """The flange zone's strips in contact: list of dicts (u, X, n, delta, lam, N, T1, T2, F)."""
+        from scipy.integrate import quad
+
+        P = self.P
+        if P.shape[0] < N_PARAMS_ZONE or P[I_ZH] <= 0.0:
+            return []
+        R = Rotation.from_rotvec(np.asarray(rotvec, float)).as_matrix()
+        p = np.asarray(pos, float)
+        v = np.asarray(vel, float)
+        w = R @ np.asarray(omega_body, float)
+        h = P[I_ZH]
+        kf = 0.5 * (P[I_KA] + P[I_KS]) if P[I_TLAW] == 0.0 else P[I_TKF]
+        out = []
+        for j in range(int((self.u_range[1] - self.u_range[0]) / h) + 1):
+            u = self.u_range[0] + j * h
+            lam = self.zone_weight(u)
+            if lam <= 0.0:
+                continue
+            try:
+                g, th = self.envelope(R, p, u)
+            except ValueError:
+                continue
+            if not g < 0.0:
+                continue
+            c = self._geometry(R, p, u, th)
+            delta, A, B, n, X = c["delta"], c["A"], c["B"], c["n"], c["X"]
+            yp = X[1] - self.yc
+            e = min(yp - self.y_range[0], self.y_range[1] - yp) / EDGE
+            if e <= 0.0:
+                continue
+            lam *= 1.0 if e >= 1.0 else e * e * (3.0 - 2.0 * e)
+            Nh, a, b = self.normal_load(delta, A, B)
+            cN = 0.75 * Nh / delta ** 1.5 * math.sqrt(B)
+            ds = h / math.sqrt(1.0 - n[1] ** 2)
+            rel, t1, t2, V, xi, eta, phi, mu = self._kinematics(X, n, p, v, w, omega_r)
+            x = min(max(delta / DAMPING_RAMP, 0.0), 1.0)
+            damp = P[I_DAMP] * math.sqrt(B) * ds / (math.pi * math.sqrt(delta)) * x * x * (3.0 - 2.0 * x)
+            N = cN * delta * ds - damp * (rel @ n)
+            if N <= 0.0:
+                continue
+            N *= lam
+            C11, C22, _, _ = kalker_coefficients(a / b, self.pair.nu)
+            kappa = 3.0 * math.pi / 8.0 * math.sqrt(delta / B) / b
+            L1 = kappa * 8.0 * a / (3.0 * P[I_G] * kf * C11)
+            L2 = kappa * 8.0 * a / (3.0 * P[I_G] * kf * C22)
+            rate = np.array([xi / L1, eta / L2])
+            cr = float(np.linalg.norm(rate))
+            T = np.zeros(2)
+            if cr > 0.0:
+                pmax = 0.75 * N / (a * ds)               # the strip's parabolic peak pressure
+                xs = cr * a / (mu * pmax) - a            # where the adhesion meets the bound
+                def traction(xx, cr=cr, a=a, bound=mu * pmax):
+                    return min(cr * (a - xx), bound * (1.0 - xx * xx / (a * a)))
+
+                f = quad(traction, -a, a, points=[xs] if -a < xs < a else None, epsabs=0.0, epsrel=1e-12,
+                         limit=200)[0]
+                T = -f * ds * rate / cr
+            F = N * n + T[0] * t1 + T[1] * t2
+            out.append(dict(u=u, X=X, n=n, delta=delta, lam=lam, N=N, T1=T[0], T2=T[1], F=F,
+                            contact_angle=c["contact_angle"]))
+        return out
+
     def forces(self, pos, rotvec, vel, omega_body, omega_r):
-        """(7,) generalized forces and the list of contact dicts with forces added."""
+        """(7,) generalized forces and the list of contact dicts with forces added (points; the
+        flange zone's strips, with their forces, follow as dicts with ``strip`` = True)."""
         P = self.P
         R = Rotation.from_rotvec(np.asarray(rotvec, float)).as_matrix()
         p = np.asarray(pos, float)
@@ -214,9 +315,10 @@ class ReferenceContact:
         F_tot = np.zeros(3)
         M_tot = np.zeros(3)
         T_roller = 0.0
-        cts = self.contacts(pos, rotvec)
+        cts = [c for c in self.contacts(pos, rotvec) if self.zone_weight(c["u"]) < 1.0]
         for c in cts:
             n, X = c["n"], c["X"]
+            lam = self.zone_weight(c["u"])
             Ne, a, b = self.normal_load(c["delta"], c["A"], c["B"])
             t1 = np.cross(ey, n)
             t1 /= np.linalg.norm(t1)
@@ -234,10 +336,20 @@ class ReferenceContact:
             C11, C22, C23, _ = kalker_coefficients(a / b, self.pair.nu)
             Fx, Fy = polach_forces.py_func(xi, eta, phi, N, mu, P[I_G], a, b, C11, C22, C23,
                                            P[I_KA], P[I_KS])
+            if lam > 0.0:
+                N, Fx, Fy = N * (1.0 - lam), Fx * (1.0 - lam), Fy * (1.0 - lam)
             F = N * n - Fx * t1 - Fy * t2
             F_tot += F
             M_tot += np.cross(X - p, F)
             if not self.rail:
                 T_roller += ey @ np.cross(X - self.axis, -F)
             c.update(N=N, a=a, b=b, xi=xi, eta=eta, phi=phi, mu=mu, T_long=-Fx, T_lat=-Fy)
-        return np.concatenate([F_tot, R.T @ M_tot, [T_roller]]), cts
+        strips = self.strips(pos, rotvec, vel, omega_body, omega_r)
+        for c in strips:
+            F, X = c["F"], c["X"]
+            F_tot += F
+            M_tot += np.cross(X - p, F)
+            if not self.rail:
+                T_roller += ey @ np.cross(X - self.axis, -F)
+            c["strip"] = True
+        return np.concatenate([F_tot, R.T @ M_tot, [T_roller]]), cts + strips

@@ -85,6 +85,7 @@ from .polach import POLACH_SETS, PolachSet
 from .profiles import Profile, ProfileError, rail_60e1, wheel_s1002
 from .splines import spline_table
 from .tangential import I_TKF, I_TLAW, N_PARAMS_TANGENTIAL, TANGENTIAL_LAWS
+from .zone import I_ZH, I_ZS0, I_ZS1, N_PARAMS_ZONE
 
 __all__ = [
     "Y_TAPE", "HALF_GAUGE", "WheelRollerPair", "make_force_user_function", "tread_free_play",
@@ -124,6 +125,10 @@ class WheelRollerPair:
         (:data:`.tangential.TANGENTIAL_LAWS`, docs/tangential_laws.md).
     kalker_factor : factor on Kalker's coefficients of FASTSIM and FaStrip (1: Kalker's).
     v_min : floor of the rolling speed in the creepage denominators (m/s).
+    flange_zone_deg : the wheel profile slopes (deg) between which the contact passes from Hertz
+        points to the flange zone's strips (:mod:`.strips`, docs/contact.md "Flange contact"),
+        (14, 18) by default; None: Hertz points everywhere (the model before issue 8).
+    strip_step : spacing of the flange zone's strips in the wheel's lateral coordinate (m).
     scan_step : spacing of the wheel slices scanned for contact candidates (m).
     table_step : spacing of the profile spline tables (m).
     """
@@ -143,6 +148,8 @@ class WheelRollerPair:
     tangential_law: str = "polach"
     kalker_factor: float = 1.0
     v_min: float = 0.5
+    flange_zone_deg: tuple[float, float] | None = (14.0, 18.0)
+    strip_step: float = 1.0e-4
     scan_step: float = 1.0e-3
     table_step: float = 0.5e-3
     # filled by __post_init__
@@ -186,13 +193,15 @@ class WheelRollerPair:
             gp = 0.0            # measured profile without gauge point: its y = 0 goes on the gauge line
         y_c = sigma * HALF_GAUGE - gp
         rail = math.isinf(self.r_roller)
-        P = np.zeros(N_PARAMS_TANGENTIAL)         # the layout vector (N_PARAMS) + the tangential law's
+        P = np.zeros(N_PARAMS_ZONE)     # the layout vector (N_PARAMS) + the tangential law's + the zone's
         P[[I_SIGMA, I_RC, I_XC, I_YC, I_ZC]] = sigma, (0.0 if rail else self.r_roller), 0.0, y_c, 0.0
         P[[I_WY0, I_WH, I_WN, I_RY0, I_RH, I_RN]] = wy0, wh, wn, ry0, rh, rn
         P[[I_SCAN, I_G, I_ESTAR, I_DAMP]] = self.scan_step, self.G, effective_modulus(self.G, self.nu), self.damping
         P[[I_MU0, I_FA, I_FB, I_KA, I_KS, I_VMIN, I_MARGIN, I_YTAPE]] = (
             mu0, fA, fB, fs.k_A, fs.k_S, self.v_min, 0.0, Y_TAPE)
         P[[I_TLAW, I_TKF]] = float(TANGENTIAL_LAWS[self.tangential_law]), self.kalker_factor
+        if self.flange_zone_deg is not None:
+            P[[I_ZS0, I_ZS1, I_ZH]] = (*flange_zone_bounds(wp, *self.flange_zone_deg), self.strip_step)
         # roller axis (or rail top) height: the centred, level wheelset at z = 0 just touches
         P[I_ZC] = -(self.r_wheel + (0.0 if rail else self.r_roller))
         buf = np.zeros(DIAG_SIZE)
@@ -232,6 +241,33 @@ class WheelRollerPair:
 
 
 _EMPTY = np.zeros(0)
+
+
+def flange_zone_bounds(profile: Profile, angle0_deg: float, angle1_deg: float) -> tuple[float, float]:
+    """The wheel profile coordinates (s0, s1) in m (flange side negative) where the slope of the
+    wheel profile, followed from the tape circle towards the flange, first reaches angle0_deg and
+    angle1_deg: the flange zone's lambda rises from 0 at s0 to 1 at s1 (:mod:`.zone`). S1002 with
+    (14, 18) deg: s0 = -26.4 mm, s1 = -29.0 mm."""
+    if not 0.0 < angle0_deg < angle1_deg < 90.0:
+        raise ValueError(f"flange_zone_deg must be two angles 0 < a0 < a1 < 90 deg, got ({angle0_deg}, {angle1_deg})")
+    y, z = np.asarray(profile.y, float), np.asarray(profile.z, float)
+    flank = y <= 0.0
+    ys, zs = y[flank][::-1], z[flank][::-1]          # from the tape circle towards the flange
+    if ys.size < 3:
+        raise ProfileError(profile.name, "the wheel profile has no flange side (s < 0)")
+    ang = np.degrees(np.arctan(-np.gradient(zs, ys)))
+    out = []
+    for a in (angle0_deg, angle1_deg):
+        idx = np.nonzero(ang >= a)[0]
+        if idx.size == 0:
+            raise ProfileError(profile.name, f"the wheel profile's slope never reaches {a} deg on the flange side")
+        i = int(idx[0])
+        if i == 0:
+            out.append(float(ys[0]))
+        else:
+            w = (a - ang[i - 1]) / (ang[i] - ang[i - 1])
+            out.append(float(ys[i - 1] + w * (ys[i] - ys[i - 1])))
+    return out[0], out[1]
 
 
 def make_force_user_function(pair: WheelRollerPair, reference=(0.0,) * 7, diagnostics=None):
