@@ -3,11 +3,11 @@ warm-started variant that reuses the last scan.
 
 :func:`detect_contacts` in four steps:
 
-1. :func:`_facing_frame`: the direction from the wheel circle towards the roller axis (where a
+1. :func:`facing_frame`: the direction from the wheel circle towards the roller axis (where a
    slice of the wheel faces the roller) and its theta derivative;
 2. :func:`_scan_candidates`: the gap of every wheel slice that can lie over the roller profile
    (:func:`_slice_range`), at the facing point corrected to second order in theta
-   (:func:`_slice_gap`); its local minima below the margin are the candidates, ranked by a
+   (:func:`slice_gap`); its local minima below the margin are the candidates, ranked by a
    three-point parabola;
 3. :func:`_refine_candidates`: Newton in (u, theta) from each candidate
    (:func:`.geometry.refine_minimum`), keeping the distinct minima below the margin, sorted;
@@ -143,7 +143,7 @@ def detect_contacts(px, py, pz, rx, ry, rz, P, WT, RT, margin, out, cache):
 
 
 @njit(**_STEP)
-def _facing_frame(px, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P):
+def facing_frame(px, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P):
     """Facing direction from the wheel circle towards the roller axis (rail: straight down),
     taken at the middle slice: it changes with u only through roll and yaw (it only seeds the
     Newton refinement, which is exact). Returns its global components (ex, ey, ez), the global
@@ -199,7 +199,7 @@ def _slice_range(py, R11, ey, P, WT):
 
 
 @njit(cache=True, inline="always")
-def _slice_gap(u, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, ex, ey, ez, tx, ty, tz, th0,
+def slice_gap(u, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, ex, ey, ez, tx, ty, tz, th0,
                P, WT, RT, tables):
     """Gap of the wheel slice u near its facing point, and the theta offset from th0 of its
     minimum: (g, dth), g = _BIG if the facing point lies off the roller table.
@@ -275,7 +275,7 @@ def _scan_candidates(px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P,
     Between two slices the minimum of a gap curved like the gauge corner (strongly asymmetric
     near the cut of the head) can hide by a few 0.1 mm: candidates are accepted within ``tol``
     above the margin and ranked by the minimum of the parabola through three slices."""
-    ex, ey, ez, tx, ty, tz, th0 = _facing_frame(px, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P)
+    ex, ey, ez, tx, ty, tz, th0 = facing_frame(px, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P)
     k0, k1 = _slice_range(py, R11, ey, P, WT)
     wy0 = P[I_WY0]
     wh = P[I_WH]
@@ -302,7 +302,7 @@ def _scan_candidates(px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P,
     dthm1 = 0.0
     for k in range(k0, k1 + 1):
         u = wy0 + k * hs
-        g, dth = _slice_gap(u, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22,
+        g, dth = slice_gap(u, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22,
                             ex, ey, ez, tx, ty, tz, th0, P, WT, RT, tables)
         if zone and g < ZONE_ARM and sigma * u - ytape < zs0 + hs:
             if u - hs < zlo:

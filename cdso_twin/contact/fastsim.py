@@ -101,7 +101,7 @@ def flexibilities(a: float, b: float, G: float, C11: float, C22: float, C23: flo
 
 
 @njit(cache=True, inline="always")
-def _strip_closed_form(cx: float, cy: float, alpha: float, g0: float, a2: float) -> tuple[float, float, float]:
+def strip_closed_form(cx: float, cy: float, alpha: float, g0: float, a2: float) -> tuple[float, float, float]:
     """Strip of half-length alpha with the constant traction rate (cx, cy) (N/m^3) and the parabolic
     bound g(x) = g0 (alpha^2 - x^2) / a2: returns (force per unit width along (cx, cy) (N/m),
     kappa (m), |c|). Adhesion from the leading edge to x_s = kappa - alpha, slip behind it (all
@@ -144,7 +144,7 @@ def fastsim_forces_grid(xi: float, eta: float, phi: float, N: float, mu: float, 
         alpha = a * S[i]
         cx = xi / L1 - phi * y / L3
         cy = eta / L2
-        f, kappa, c = _strip_closed_form(cx, cy, alpha, g0, a2)
+        f, kappa, c = strip_closed_form(cx, cy, alpha, g0, a2)
         fx = 0.0
         fy = 0.0
         if c > 0.0:

@@ -15,7 +15,7 @@ The model
 The wheel is cut into strips across its profile, a fixed grid of spacing ``h`` in the wheel's
 lateral coordinate u (``P[I_ZH]``, 0.1 mm), the same grid at every call. Each strip that
 penetrates the roller is a narrow contact of its own, at the point of the strip that faces the
-roller (the slice gap of :func:`.detection._slice_gap`, its geometry by
+roller (the slice gap of :func:`.detection.slice_gap`, its geometry by
 :func:`.geometry.write_contact`), with:
 
 - **normal force** ``n = c delta ds``, delta the strip's normal approach, ds = h / cos(gamma) its
@@ -27,7 +27,7 @@ roller (the slice gap of :func:`.detection._slice_gap`, its geometry by
   strips in the same way (a strip's share sqrt(B) ds / (pi sqrt(delta)) sums to 1 over an
   isolated contact) and fades in over :data:`.normal.DAMPING_RAMP` as for a point.
 - **tangential force** by the closed-form strip solution of Kalker's simplified theory
-  (:func:`.fastsim._strip_closed_form`, the FASTSIM strip without the spin's variation along the
+  (:func:`.fastsim.strip_closed_form`, the FASTSIM strip without the spin's variation along the
   strip): the strip's creepages at its own point (so the spin of the patch acts through the
   creepage differences between strips), half length alpha = the Hertz semi-axis a at the strip's
   depth, a parabolic traction bound mu p with the strip's normal force, flexibilities
@@ -68,8 +68,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .detection import C_ZHI, C_ZLO, _facing_frame, _slice_gap
-from .fastsim import _strip_closed_form
+from .detection import C_ZHI, C_ZLO, facing_frame, slice_gap
+from .fastsim import strip_closed_form
 from .frames import rotation_matrix
 from .geometry import slice_newton, write_contact
 from .hertz import hertz_from_penetration
@@ -171,7 +171,7 @@ def strip_forces(px, py, pz, rx, ry, rz, vx, vy, vz, wx, wy, wz, omega_r, P, WT,
         for j in range(_G_SIZE):
             sums[g, j] = 0.0
     R00, R01, R02, R10, R11, R12, R20, R21, R22 = rotation_matrix(rx, ry, rz)
-    ex, ey, ez, tx, ty, tz, th0 = _facing_frame(px, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P)
+    ex, ey, ez, tx, ty, tz, th0 = facing_frame(px, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P)
     wy0 = P[I_WY0]
     wh = P[I_WH]
     wn = int(P[I_WN])
@@ -211,7 +211,7 @@ def strip_forces(px, py, pz, rx, ry, rz, vx, vy, vz, wx, wy, wz, omega_r, P, WT,
         lam = zone_weight(sigma * u - ytape, P)
         if lam <= 0.0:
             continue
-        gs, dth = _slice_gap(u, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22,
+        gs, dth = slice_gap(u, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22,
                              ex, ey, ez, tx, ty, tz, th0, P, WT, RT, tables)
         if gs >= 0.0:
             continue
@@ -284,7 +284,7 @@ def strip_forces(px, py, pz, rx, ry, rz, vx, vy, vz, wx, wy, wz, omega_r, P, WT,
         rx_ = xi / L1
         ry_ = eta / L2
         g0 = 0.75 * mu * n / (a * ds)                      # mu times the strip's parabolic peak
-        f, kappa, c = _strip_closed_form(rx_, ry_, a, g0, a * a)
+        f, kappa, c = strip_closed_form(rx_, ry_, a, g0, a * a)
         T1 = 0.0
         T2 = 0.0
         if c > 0.0:
