@@ -1,4 +1,4 @@
-"""Offscreen pictures and videos of the 3D rig with Exudyn's software raytracer (no display, no OpenGL).
+"""Offscreen pictures and videos of the 3D rig: Exudyn's raytracer, or its OpenGL renderer under Xvfb.
 
 ``cdso-twin render INPUT ...`` takes either
 
@@ -18,18 +18,24 @@ is a close-up of wheel N (1..8, or 1L..4R) on its roller; an overlay gives the t
 mu_sim / mu_mis of each wheelset.
 
 The raytracer is Exudyn's own (``SC.renderer.RedrawAndGetImage(useRaytracer=True)``,
-``bench/bench_render.py``: target at most 1 s a frame at 960 x 540 on one core). Exudyn's OpenGL
-renderer would need an X server (Xvfb, which this project does not install): not offered.
+``bench/bench_render.py``: target at most 1 s a frame at 960 x 540 on one core), the default.
+``--renderer opengl`` draws the same frames with Exudyn's OpenGL renderer in a child process under
+an Xvfb of its own (cdso_twin.render_gl), where Xvfb is installed (else a user error, exit code 2);
+``--renderer auto`` uses it where it works and the raytracer otherwise (a notice says so). The
+renderer is started after the options, the input and the output are checked and before the model
+is built, and stopped when the command ends.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
+from .render_gl import RENDERERS
 from .scene3d import VIEWS, WHEEL_LABELS, RigScene, parse_view
 
 __all__ = ["VIEWS", "render_plant", "add_parser", "run"]
@@ -39,16 +45,17 @@ MAGNIFY_MAX = 1e5
 
 
 def render_plant(plant, path: str | Path, view: str = "iso", size=(960, 540), zoom: float | None = None,
-                 title: str = "", magnify: float = 1.0, wheel: int = -1, overlay=None) -> Path:
+                 title: str = "", magnify: float = 1.0, wheel: int = -1, overlay=None, opengl=None) -> Path:
     """Write a PNG of the 3D plant in its current state (its own visual scene,
     cdso_twin.scene3d.RigScene); returns the path. ``overlay``: a cdso_twin.scene3d.Overlay, else
-    the title alone."""
+    the title alone; ``opengl``: an OpenGL frame source (cdso_twin.render_gl.OpenGLRenderer) to
+    draw it, else the raytracer."""
     from .replay import write_png
     from .scene3d import Overlay
 
     if overlay is None and title:
         overlay = Overlay(math.nan, math.nan, np.zeros(0), np.zeros(0), title, magnify)    # the title alone
-    img = RigScene(plant).render(view, wheel, size, zoom, magnify, overlay)
+    img = RigScene(plant, opengl=opengl).render(view, wheel, size, zoom, magnify, overlay)
     return write_png(path, img)
 
 
@@ -58,8 +65,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         description="Offscreen picture (PNG) of the 3D rig: of a scenario, settled or at a time of the test "
                     "(re-simulated), or of a run file of the 3d plant (RUN.h5, its recorded states: no "
                     "re-simulation), also as a video (--video OUT.mp4 or OUT.gif). Options, input and output "
-                    "path are checked before the model is built. Exit codes: 0 written, 2 user error (nothing "
-                    "written), 130 interrupted (nothing written).")
+                    "path are checked before the model is built. Exit codes: 0 written, 1 the OpenGL renderer failed "
+                    "twice (nothing written), 2 user error (nothing written), 130 interrupted (nothing written).")
     p.add_argument("scenario", metavar="INPUT",
                    help="scenario TOML file, or a run file (.h5) of the 3d plant recorded with "
                         "output.state_rate_hz > 0")
@@ -86,6 +93,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--to", dest="t_to", type=float, default=None,
                    help="video end T1 (s), default the last recorded state; round((T1 - T0) fps) frames")
     p.add_argument("--no-progress", action="store_true", help="no progress bar for a video")
+    p.add_argument("--renderer", choices=RENDERERS, default="raytracer",
+                   help="raytracer (default: Exudyn's software raytracer, headless); opengl: Exudyn's OpenGL "
+                        "renderer under a virtual X server (needs Xvfb; the same frames, faster); auto: opengl "
+                        "where Xvfb and OpenGL work, else the raytracer")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="scenario only: override a scenario or parameter key, as for run")
     p.set_defaults(func=run)
@@ -131,12 +142,9 @@ def run(args) -> int:
 
 def _scenario(args, view: str, wheel: int, size: tuple[int, int]) -> int:
     """``render SCENARIO``: build the 3D plant, run the test up to --time, write the picture."""
-    from .hil import HILLoop
     from .params import ParameterError
     from .paths import check_output_file, default_output
-    from .plant import PLANT_3D
     from .scenario import load_scenario
-    from .scene3d import Overlay
 
     t_run = 0.0 if args.time is None else float(args.time)
     if t_run < 0:
@@ -146,6 +154,16 @@ def _scenario(args, view: str, wheel: int, size: tuple[int, int]) -> int:
     vname = view if wheel < 0 else f"wheel{WHEEL_LABELS[wheel]}"
     out = Path(args.out) if args.out else default_output("results", f"{sc.name}_rig_{vname}", ".png", sc.path)
     check_output_file(out, (".png",))                # before the (possibly long) run
+    with _renderer(args, size) as opengl:
+        return _scenario_picture(args, sc, t_run, out, view, wheel, size, opengl)
+
+
+def _scenario_picture(args, sc, t_run: float, out: Path, view: str, wheel: int, size: tuple[int, int],
+                      opengl) -> int:
+    from .hil import HILLoop
+    from .plant import PLANT_3D
+    from .scene3d import Overlay
+
     loop = HILLoop(sc, plant=PLANT_3D)
     if t_run > 0:
         res = loop.run(progress=False)           # stops at --time (status "failed": not at standstill)
@@ -164,9 +182,29 @@ def _scenario(args, view: str, wheel: int, size: tuple[int, int]) -> int:
         from .cli import notice
         notice(f"replacing {out}")
     title = "" if overlay is not None else f"{sc.name}, settled before the test"
-    render_plant(loop.plant, out, view, size, args.zoom, title, args.magnify, wheel, overlay)
-    print(f"wrote {out}")
+    render_plant(loop.plant, out, view, size, args.zoom, title, args.magnify, wheel, overlay, opengl)
+    print(f"wrote {out}{_with(opengl)}")
     return 0
+
+
+@contextmanager
+def _renderer(args, size: tuple[int, int]):
+    """``with _renderer(args, size) as opengl``: the OpenGL frame source of ``--renderer`` (None:
+    the raytracer; auto's fallback said in a notice), stopped at the end of the block."""
+    from .render_gl import open_renderer
+    opengl, why = open_renderer(getattr(args, "renderer", "raytracer"), size)
+    if why:
+        from .cli import notice
+        notice(why)
+    try:
+        yield opengl
+    finally:
+        if opengl is not None:
+            opengl.close()
+
+
+def _with(opengl) -> str:
+    return "" if opengl is None else " with OpenGL"
 
 
 def _run_file(args, view: str, wheel: int, size: tuple[int, int]) -> int:
@@ -198,16 +236,17 @@ def _run_file(args, view: str, wheel: int, size: tuple[int, int]) -> int:
         check_time("--time", t, info)
         out = Path(args.out) if args.out else info.path.with_name(f"{info.path.stem}_{vname}_t{t:g}.png")
         check_output_file(out, (".png",))
-        rp = Replay(info.path)
-        for n in rp.notices:
-            notice(n)
-        img, ts = rp.frame(t, view, wheel, size, args.zoom, args.magnify)
+        with _renderer(args, size) as opengl:
+            rp = Replay(info.path, renderer=opengl)
+            for n in rp.notices:
+                notice(n)
+            img, ts = rp.frame(t, view, wheel, size, args.zoom, args.magnify)
         if check is not None:
             check()
         if out.is_file():
             notice(f"replacing {out}")
         write_png(out, img)
-        print(f"wrote {out} (t = {ts:g} s, the recorded state nearest to {t:g} s)")
+        print(f"wrote {out} (t = {ts:g} s, the recorded state nearest to {t:g} s){_with(opengl)}")
         return 0
     if args.time is not None:
         raise ParameterError("--time", f"{args.time:g}", "is a picture's time: a video runs from --from to --to")
@@ -228,14 +267,15 @@ def _run_file(args, view: str, wheel: int, size: tuple[int, int]) -> int:
     video = Path(args.video)
     check_output_file(video, (".mp4", ".gif"), key="--video")
     check_video_output(video, size)
-    rp = Replay(info.path)
-    for n in rp.notices:
-        notice(n)
-    if info.rate_hz and args.fps > info.rate_hz * (1 + 1e-9):
-        notice(f"--fps {args.fps:g} is above the run's state rate {info.rate_hz:g} Hz: frames repeat states")
-    if video.is_file():
-        notice(f"replacing {video}")
-    frames = rp.frames(times, view=view, wheel=wheel, size=size, zoom=args.zoom, magnify=args.magnify)
-    write_video(video, frames, size, args.fps, len(times), progress=not args.no_progress, check=check)
-    print(f"wrote {video} ({len(times)} frames, t = {t0:g} .. {times[-1]:g} s at {args.fps:g} fps)")
+    with _renderer(args, size) as opengl:
+        rp = Replay(info.path, renderer=opengl)
+        for n in rp.notices:
+            notice(n)
+        if info.rate_hz and args.fps > info.rate_hz * (1 + 1e-9):
+            notice(f"--fps {args.fps:g} is above the run's state rate {info.rate_hz:g} Hz: frames repeat states")
+        if video.is_file():
+            notice(f"replacing {video}")
+        frames = rp.frames(times, view=view, wheel=wheel, size=size, zoom=args.zoom, magnify=args.magnify)
+        write_video(video, frames, size, args.fps, len(times), progress=not args.no_progress, check=check)
+    print(f"wrote {video} ({len(times)} frames, t = {t0:g} .. {times[-1]:g} s at {args.fps:g} fps){_with(opengl)}")
     return 0

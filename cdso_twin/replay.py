@@ -4,7 +4,9 @@
 from the scenario and parameters embedded in the run file (``cdso_twin.api.open_run``), put into
 the recorded state nearest to each requested time (:func:`cdso_twin.states.set_state`, which
 re-evaluates the contacts there) and drawn by the visual scene of cdso_twin.scene3d with the
-run's signals in the overlay. Decisions and their reasons:
+run's signals in the overlay, by Exudyn's raytracer or, with ``renderer="opengl"``, by its
+OpenGL renderer under a virtual X server (cdso_twin.render_gl: the same frames). Decisions and
+their reasons:
 
 - **The nearest recorded state, no interpolation** (:meth:`cdso_twin.states.RunStates.nearest`):
   the wheelsets' rotation vectors turn by about a radian between two rows at 50 Hz, and the
@@ -130,32 +132,61 @@ def check_time(key: str, t: float, info: RunFileInfo) -> None:
 
 class Replay:
     """A run file ready to be drawn: its RunResult (``res``), the 3D plant rebuilt from its
-    parameters (``plant``) and the visual scene (``scene``). ``threads``: raytracer threads."""
+    parameters (``plant``) and the visual scene (``scene``). ``threads``: raytracer threads.
+    ``renderer``: 'raytracer' (default), 'opengl' (Exudyn's OpenGL renderer under a virtual X
+    server, cdso_twin.render_gl: OpenGLUnavailable where it does not work), 'auto' (opengl where
+    it works, else the raytracer, with a notice in ``notices``), or an OpenGLRenderer of the
+    caller's (which the caller closes). :meth:`close` (or the end of a ``with`` block) stops an
+    OpenGL renderer the Replay started."""
 
-    def __init__(self, path: str | Path, threads: int | None = None):
+    def __init__(self, path: str | Path, threads: int | None = None, renderer="raytracer"):
         from .api import open_run
         from .plant import make_plant
+        from .render_gl import OpenGLRenderer, open_renderer
         from .scene3d import RigScene
         from .states import model_coordinates
 
         self.path = Path(path)
-        with warnings.catch_warnings(record=True) as caught:   # a run file of an earlier version:
-            warnings.simplefilter("always")                    # its notices, said by the caller
-            self.res = open_run(self.path)
-        self.notices = [str(w.message) for w in caught]
-        if self.res.states is None or len(self.res.states) == 0:
-            raise ParameterError(str(self.path), "", "no recorded states (/states): run it with "
-                                                     "output.state_rate_hz > 0 to replay it")
-        self.states = self.res.states
-        self.plant = make_plant(self.res.scenario, self.res.plant)
-        n = model_coordinates(self.plant)
-        if n != self.states.n_coordinates:
-            raise ParameterError(str(self.path), "", f"its states have {self.states.n_coordinates} coordinates, "
-                                                     f"the model rebuilt from its parameters {n}: recorded by "
-                                                     "another version of cdso_twin's 3D plant, it cannot be "
-                                                     "replayed by this one")
-        self.scene = RigScene(self.plant, threads)
+        self.opengl: OpenGLRenderer | None
+        self.opengl, why = open_renderer(renderer) if isinstance(renderer, str) else (renderer, "")
+        self._owns_renderer = isinstance(renderer, str)
+        try:
+            with warnings.catch_warnings(record=True) as caught:   # a run file of an earlier version:
+                warnings.simplefilter("always")                    # its notices, said by the caller
+                self.res = open_run(self.path)
+            self.notices = [str(w.message) for w in caught] + ([why] if why else [])
+            if self.res.states is None or len(self.res.states) == 0:
+                raise ParameterError(str(self.path), "", "no recorded states (/states): run it with "
+                                                         "output.state_rate_hz > 0 to replay it")
+            self.states = self.res.states
+            self.plant = make_plant(self.res.scenario, self.res.plant)
+            n = model_coordinates(self.plant)
+            if n != self.states.n_coordinates:
+                raise ParameterError(str(self.path), "", f"its states have {self.states.n_coordinates} coordinates, "
+                                                         f"the model rebuilt from its parameters {n}: recorded by "
+                                                         "another version of cdso_twin's 3D plant, it cannot be "
+                                                         "replayed by this one")
+            self.scene = RigScene(self.plant, threads, self.opengl)
+        except BaseException:
+            self.close()
+            raise
         self.title = f"{self.res.scenario.name} ({self.path.name})"
+
+    @property
+    def renderer(self) -> str:
+        """The renderer that draws the frames: 'opengl' or 'raytracer'."""
+        return "raytracer" if self.opengl is None else "opengl"
+
+    def close(self) -> None:
+        """Stop the OpenGL renderer this Replay started (none: nothing)."""
+        if self.opengl is not None and self._owns_renderer:
+            self.opengl.close()
+
+    def __enter__(self) -> Replay:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def set_time(self, t: float) -> float:
         """Put the plant into the recorded state nearest to t; returns that state's time."""

@@ -2,7 +2,9 @@
 
 :class:`RigScene` builds an Exudyn ``SystemContainer`` of visual-only bodies (nothing is ever
 solved in it) and poses them from a :class:`cdso_twin.rig3d.Rig3DPlant` in its current state;
-:meth:`RigScene.image` renders it offscreen. Decisions and their reasons:
+:meth:`RigScene.image` renders it offscreen, with Exudyn's raytracer or, given an OpenGL frame
+source (cdso_twin.render_gl), with its OpenGL renderer in a child process: the same camera
+(:meth:`RigScene.camera`) for both. Decisions and their reasons:
 
 - **A scene apart from the simulation model.** The plant's own Exudyn system keeps its plain
   graphics and its cost; the pictures can show what the solver never needs (revolved profiles,
@@ -247,13 +249,17 @@ def _revolve(gr, contour: list[list[float]], color, n_tiles: int = 48) -> dict:
 class RigScene:
     """The visual scene of a 3D plant (see the module docstring); :meth:`pose` it from the plant,
     then :meth:`image` renders it. ``threads``: raytracer threads (default: the CPUs this process
-    may run on, at most 8)."""
+    may run on, at most 8); ``opengl``: an OpenGL frame source (cdso_twin.render_gl.OpenGLRenderer)
+    that draws the images instead of the raytracer."""
 
-    def __init__(self, plant, threads: int | None = None):
+    def __init__(self, plant, threads: int | None = None, opengl=None):
         import exudyn as exu
 
         self._exu = exu
         self.plant = plant
+        #: the OpenGL frame source (cdso_twin.render_gl.OpenGLRenderer) that draws :meth:`image`;
+        #: None: Exudyn's raytracer, in this process
+        self.opengl = opengl
         self.SC = exu.SystemContainer()
         self.mbs = self.SC.AddSystem()
         self.threads = threads or max(1, min(8, len(os.sched_getaffinity(0))))
@@ -273,14 +279,7 @@ class RigScene:
 
     # ---- building -------------------------------------------------------------------------------
     def _build(self) -> None:
-        from exudyn.utilities import (
-            InertiaCuboid,
-            NodeRigidBodyRotVecLG,
-            ObjectGround,
-            ObjectRigidBody,
-            VObjectGround,
-            VObjectRigidBody,
-        )
+        from .render_gl import build_visual_system
         exu, mbs, pl = self._exu, self.mbs, self.plant
         gr = exu.graphics
         nodes_out = exu.OutputVariableType
@@ -291,15 +290,6 @@ class RigScene:
         gfx += [self._bogie_graphics() for _ in pl.n_bg]
         gfx += [self._carbody_graphics()]
         gfx += [self._roller_graphics(i) for i in range(N_ROLLERS)]
-        self._vis_nodes = []
-        self._vis_objects = []
-        inertia = InertiaCuboid(1000.0, [1.0, 1.0, 1.0])
-        for g in gfx:
-            n = mbs.AddNode(NodeRigidBodyRotVecLG(referenceCoordinates=[0.0] * 6))
-            self._vis_objects.append(mbs.AddObject(ObjectRigidBody(
-                nodeNumber=n, mass=inertia.mass, inertia=inertia.GetInertia6D(),
-                visualization=VObjectRigidBody(graphicsData=g))))
-            self._vis_nodes.append(n)
         zc = min(float(p.params[I_ZC]) for p in self.pairs)
         x = [float(p.params[I_XC]) for p in self.pairs]
         length = max(x) - min(x) + 6.0
@@ -311,10 +301,12 @@ class RigScene:
         def dynamic_graphics(mbs_, item):
             return scene._dynamic
 
-        mbs.AddObject(ObjectGround(visualization=VObjectGround(graphicsData=floor,
-                                                               graphicsDataUserFunction=dynamic_graphics)))
-        mbs.Assemble()
+        # the system the OpenGL child mirrors from graphics(): one builder for both
+        self._body_graphics, self._floor_graphics = gfx, floor
+        self._vis_objects = build_visual_system(exu, mbs, gfx, floor, dynamic_graphics)
+        self._vis_nodes = [int(mbs.GetObject(o)["nodeNumber"]) for o in self._vis_objects]
         self._q_vis = np.zeros(6 * len(self._vis_nodes))
+        self._q_full = np.zeros(mbs.systemData.ODE2Size())
         self._vis_index = [mbs.GetNodeODE2Index(n) for n in self._vis_nodes]
 
     def _wheelset_graphics(self, w: int) -> list:
@@ -438,6 +430,7 @@ class RigScene:
         for j, i0 in enumerate(self._vis_index):
             full[i0:i0 + 6] = q[6 * j:6 * j + 6]
         # Current and Visualization: a redraw outside a solve shows the Current configuration
+        self._q_full = full
         for cfg in (exu.ConfigurationType.Current, exu.ConfigurationType.Visualization):
             self.mbs.systemData.SetODE2Coordinates(full.tolist(), cfg)
         self._make_arrows()
@@ -557,48 +550,60 @@ class RigScene:
         p_s, _ = self._shown[w]
         return [float(p_s[0]), float(p_s[1] + P[I_SIGMA] * P[I_YTAPE]), 0.02]
 
-    def image(self, view: str = "iso", size=(960, 540), zoom: float | None = None, wheel: int = -1) -> np.ndarray:
-        """The scene as posed, rendered offscreen by Exudyn's raytracer: an (h, w, 3) uint8 array."""
-        SC = self.SC
-        vs = SC.visualizationSettings
-        vs.view0.window.renderWindowSize = [int(size[0]), int(size[1])]     # type: ignore[assignment]
-        vs.view0.scene.drawWorldBasis = False
-        vs.view0.scene.drawCoordinateSystem = False
-        vs.view0.window.showComputationInfo = False
-        vs.general.showSolverInformation = False
-        vs.general.showSolutionInformation = False
-        vs.general.showSolverTime = False
-        vs.general.renderWindowString = ""
-        vs.general.autoFitScene = False
-        vs.connectors.show = False
-        vs.nodes.show = False
-        vs.markers.show = False
-        vs.loads.show = False
-        vs.raytracer.numberOfThreads = self.threads
-        vs.raytracer.advanced.searchTreeFactor = SEARCH_TREE.get(view, 1)
+    def camera(self, view: str = "iso", size=(960, 540), zoom: float | None = None, wheel: int = -1) -> dict:
+        """The camera of a view, for both renderers: ``state`` (the renderState for
+        ``SC.renderer.SetState``), ``shows`` (per visual body: drawn), ``size`` (w, h) and
+        ``search_tree`` (the raytracer's search-tree factor)."""
         # the close-up shows the wheelset and its two rollers only: the other wheelsets
         # and rollers stand in line along the view (the one in front would hide it) and cost every
         # ray; the bogie frame and the carbody are above the view (and cost every ray too)
         w = wheel // 2 if view == "wheel" else -1
         nb = len(self.body_nodes)
-        for j, obj in enumerate(self._vis_objects):
+        shows = []
+        for j in range(len(self._vis_objects)):
             if j < N_WHEELSETS:
-                show = w < 0 or j == w
+                shows.append(w < 0 or j == w)
             elif j < nb:                             # bogies and carbody: above the close-up's view
-                show = w < 0
+                shows.append(w < 0)
             else:
-                show = w < 0 or (j - nb) // 2 == w
-            self.mbs.SetObjectParameter(obj, "Vshow", show)
-        SC.renderer.ResetState()
+                shows.append(w < 0 or (j - nb) // 2 == w)
         R = view_rotation(view, float(self.pairs[wheel].params[I_SIGMA]) if wheel >= 0 else 1.0)
         # the renderer takes the centre in the rotated frame of the view
         centre = (R.T @ np.asarray(self.view_centre(view, wheel))).tolist()
         z = zoom if zoom is not None else (ZOOM_WHEEL if view == "wheel" else ZOOM[view])
-        SC.renderer.SetState({"centerPoint": centre, "rotationCenterPoint": centre, "maxSceneSize": 20.0,
-                              "zoom": float(z), "modelRotation": R.tolist()})
+        state = {"centerPoint": centre, "rotationCenterPoint": centre, "maxSceneSize": 20.0,
+                 "zoom": float(z), "modelRotation": R.tolist()}
+        return {"state": state, "shows": shows, "size": (int(size[0]), int(size[1])),
+                "search_tree": SEARCH_TREE.get(view, 1)}
+
+    def graphics(self) -> dict:
+        """What the visual system is built from (cdso_twin.render_gl.build_visual_system):
+        ``bodies`` (a graphics list per visual body), ``floor`` (the ground's graphics)."""
+        return {"bodies": self._body_graphics, "floor": self._floor_graphics}
+
+    def posed(self) -> dict:
+        """The scene as :meth:`pose` left it: ``q`` (the visual system's ODE2 coordinates) and
+        ``dynamic`` (the graphics drawn per frame: arrows, springs, load cells)."""
+        return {"q": self._q_full.copy(), "dynamic": list(self._dynamic)}
+
+    def image(self, view: str = "iso", size=(960, 540), zoom: float | None = None, wheel: int = -1) -> np.ndarray:
+        """The scene as posed, rendered offscreen: an (h, w, 3) uint8 array; by Exudyn's raytracer,
+        or by the OpenGL frame source ``opengl`` if the scene has one (the same camera)."""
+        from .render_gl import view_settings
+        cam = self.camera(view, size, zoom, wheel)
+        if self.opengl is not None:
+            return self.opengl.image(self, cam)
+        SC = self.SC
+        vs = SC.visualizationSettings
+        view_settings(vs, cam["size"])
+        vs.raytracer.numberOfThreads = self.threads
+        vs.raytracer.advanced.searchTreeFactor = cam["search_tree"]
+        for obj, show in zip(self._vis_objects, cam["shows"]):
+            self.mbs.SetObjectParameter(obj, "Vshow", show)
+        SC.renderer.ResetState()
+        SC.renderer.SetState(cam["state"])
         img = SC.renderer.RedrawAndGetImage(useRaytracer=True)
         return np.ascontiguousarray(np.asarray(img, dtype=np.uint8)[..., :3])
-
 
     def render(self, view: str = "iso", wheel: int = -1, size=(960, 540), zoom: float | None = None,
                magnify: float = 1.0, overlay: Overlay | None = None) -> np.ndarray:
