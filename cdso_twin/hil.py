@@ -520,6 +520,10 @@ class HILLoop:
             state["error"] = f"simulation diverged while the vehicle settled on the rig (before t = 0): {exc}"
         if self._fused is not None and not self._fused.stock():
             self._fused = None                  # a block's method was replaced (a fault injected): call the blocks
+        one = None                              # the 3D plant's tick in one call (cdso_twin.hil_tick3d)
+        if self._fused is not None and self.plant_kind == "3d" and state["status"] == "running":
+            from .hil_tick3d import Tick3D
+            one = Tick3D(self)
         bar = _progress(progress, test.speed_kmh - test.stop_speed_kmh, sc.name)
         stop = _ControlledStop(sc, pl)
         no_brake = np.zeros(4)
@@ -542,23 +546,28 @@ class HILLoop:
             if interrupt[0]:                               # the user aborts (even a controlled stop)
                 state["status"], state["error"] = "interrupted", f"interrupted at t = {t:.3f} s"
                 return False
-            pl.measure()                                   # 1. sample the plant (state at t_k)
-            sample_state(k, t)                             # its states for replay, every n ticks
-            if stop.active:                                # after a trip: the rig's controlled stop
-                pl.actuate(stop.command(t), no_brake)
-                if k % record_every == 0:
+            if one is not None and not stop.active and t <= t_max and one.usable():
+                sample_state(k, t)                         # the states for replay, every n ticks
+                bad, tripping = one.advance(t, C_brake)    # 1.-3. and the supervisor, in one call
+            else:
+                pl.measure()                               # 1. sample the plant (state at t_k)
+                sample_state(k, t)                         # its states for replay, every n ticks
+                if stop.active:                            # after a trip: the rig's controlled stop
+                    pl.actuate(stop.command(t), no_brake)
+                    if k % record_every == 0:
+                        self._record(rec, t)
+                    state["k"] = k + 1
+                    return stop.go_on(t, stop_v)
+                if t > t_max:                              # not stopped in time: failed (below)
+                    return False
+                try:
+                    bad = self.advance_blocks(t, C_brake)  # 2.-3. blocks on L_{k-1}, latch L_k; diverged?
+                except WSPDeviceError as exc:              # the device under test failed: the case fails
+                    state["status"], state["error"] = "failed", str(exc)
                     self._record(rec, t)
-                state["k"] = k + 1
-                return stop.go_on(t, stop_v)
-            if t > t_max:                                  # not stopped in time: failed (below)
-                return False
-            try:
-                bad = self.advance_blocks(t, C_brake)      # 2.-3. blocks on L_{k-1}, latch L_k; diverged?
-            except WSPDeviceError as exc:                  # the device under test failed: the case fails
-                state["status"], state["error"] = "failed", str(exc)
-                self._record(rec, t)
-                return False
-            pl.actuate(L["u"], L["C_s"])                   # 3. actuate over [t_k, t_k+1]
+                    return False
+                pl.actuate(L["u"], L["C_s"])               # 3. actuate over [t_k, t_k+1]
+                tripping = -1                              # the supervisor: below
             recorded = k % record_every == 0
             if recorded:
                 self._record(rec, t)
@@ -571,7 +580,9 @@ class HILLoop:
                 if not recorded:
                     self._record(rec, t)
                 return False
-            if supervise(work, lim, sup.consts, dt):       # the rig safety supervisor (one numba call)
+            if tripping < 0:                               # the rig safety supervisor (one numba call)
+                tripping = supervise(work, lim, sup.consts, dt)
+            if tripping:
                 sup.log(t)
                 if sup.trip is not None:
                     _, m, _, value, lim_v, unit, place = sup.trip

@@ -549,7 +549,7 @@ D_YROLLER = D["y_roller"]
 D_ANGLE = D["contact_angle"]
 #: diagnostics columns the safety supervisor reads (normal force, contact angle, active flag, the
 #: size of one contact point's block, and the lateral / normal force columns of the results)
-_SUP_IDX = np.array([D["N"], D["contact_angle"], D["active"], ND, R_FY, R_NC], dtype=np.int64)
+SUP_IDX = np.array([D["N"], D["contact_angle"], D["active"], ND, R_FY, R_NC], dtype=np.int64)
 
 
 @njit(cache=True)
@@ -586,7 +586,7 @@ def link_forces_kernel(q, qt, ref, geom, out):
 
 
 @njit(cache=True)
-def _supervise(out, ref, geom, y0, F_link, y_ws, T_motor, consts, work, lim, dt, r_w, r_r, idx):
+def supervise_outputs(out, ref, geom, y0, F_link, y_ws, T_motor, consts, work, lim, dt, r_w, r_r, idx):
     """The supervisor's tick on the 3D plant in one call: link forces, lateral positions, monitors,
     on the plant's outputs (``out``: the buffer of :data:`BUFFER_LAYOUT`)."""
     q, qt = out[B_Q:B_Q + NCOORD], out[B_QT:B_QT + NCOORD]
@@ -637,7 +637,7 @@ def plant_buffers(n_spr: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
 
 
 @njit(cache=True)
-def _sample_outputs(last, out, copy):
+def sample_outputs(last, out, copy):
     """The plant's outputs (``out``, :data:`BUFFER_LAYOUT`) from the state and results of the rig
     element's last evaluation (``last``, the same layout; copied first if ``copy``, else ``out``
     holds them already) in one call: :meth:`Rig3DPlant.measure`."""
@@ -1184,7 +1184,7 @@ class Rig3DPlant:
         self._F_link = np.zeros(4)
         self._F_rec = np.zeros(4)
         # the per-tick kernels through their compiled entry points (cdso_twin.jit)
-        self._sample, self._supervise = FastCall(_sample_outputs), FastCall(_supervise)
+        self._sample, self._supervise = FastCall(sample_outputs), FastCall(supervise_outputs)
         self._record, self._rec_first = FastCall(record_3d), None
 
     # ---- set-up helpers -------------------------------------------------------------------------
@@ -1258,7 +1258,7 @@ class Rig3DPlant:
     def supervise(self, work: np.ndarray, lim: np.ndarray, consts: np.ndarray, dt: float) -> int:
         """One tick of the rig safety supervisor (cdso_twin.safety) on the current outputs."""
         return self._supervise(self._out, self._ref, self._link_geom, self.y_disp0, self._F_link, self._y_ws,
-                               self.T_motor, consts, work, lim, dt, self.r_c0, self.rho_c0, _SUP_IDX)
+                               self.T_motor, consts, work, lim, dt, self.r_c0, self.rho_c0, SUP_IDX)
 
     # ---- 3D outputs -------------------------------------------------------------------------------
     def link_forces(self) -> np.ndarray:

@@ -127,6 +127,36 @@ def test_the_3d_plant_runs_the_same():
     _assert_same(blocks, fused)
 
 
+@pytest.mark.parametrize("sets", [["test.max_time_s=0.4"], ["rig.links.rating_N=8.0e4", "test.max_time_s=1.2"]],
+                         ids=["running", "tripped"])
+def test_the_3d_one_call_tick_is_the_four_calls_bit_for_bit(monkeypatch, sets):
+    """On the 3D plant the sampling, the fused blocks, the drives and the supervisor run in one call
+    (cdso_twin.hil_tick3d) on every tick but the controlled stop's: the same numbers, events and
+    trip as the four calls one by one."""
+    from cdso_twin import hil_tick3d
+    calls = [0]
+    advance = hil_tick3d.Tick3D.advance
+
+    def counted(self, t, C_brake):
+        calls[0] += 1
+        return advance(self, t, C_brake)
+
+    monkeypatch.setattr(hil_tick3d.Tick3D, "advance", counted)
+    one = HILLoop(load_scenario(NOMINAL, sets), plant="3d").run(progress=False)
+    n_one = calls[0]
+    monkeypatch.setattr(hil_tick3d.Tick3D, "usable", lambda self: False)
+    four = HILLoop(load_scenario(NOMINAL, sets), plant="3d").run(progress=False)
+    assert calls[0] == n_one                                     # the second run made the four calls
+    assert _bit_identical(one, four) and one.status == four.status and one.error == four.error
+    assert np.array_equal(one.events, four.events)
+    ticks = int(round(float(one.signals["t"][-1]) / 2e-4))
+    if one.status == "tripped":
+        assert {e["monitor"] for e in one.events if e["level"] == b"trip"} == {b"axial_link_force"}
+        assert 0 < n_one < ticks                                 # not during the controlled stop
+    else:
+        assert n_one >= ticks - 1
+
+
 def test_the_blocks_attributes_are_the_kernels_arrays():
     # the kernel writes the blocks' own arrays: their attributes (what the recorder, the grading and
     # the API read) change in place, and the latched outputs are theirs

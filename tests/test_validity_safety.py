@@ -275,7 +275,7 @@ def test_supervisor_can_be_disabled():
 def test_3d_kernel_flange_and_derailment_monitors():
     """The 3D monitors on a synthetic contact state: wheel 2L on its flange at 70 deg."""
     from cdso_twin.contact.wheel_roller import D, DIAG_SIZE, ND
-    from cdso_twin.rig3d import _SUP_IDX, NRES, R_FY, R_NC
+    from cdso_twin.rig3d import NRES, R_FY, R_NC, SUP_IDX
     p = shipped_set("safety")
     lim = S.limits_array(p, "3d", 2e-4)
     work = np.zeros((S.N_VALUES, S.N_WORK))
@@ -292,7 +292,7 @@ def test_3d_kernel_flange_and_derailment_monitors():
     diag[i, ND + D["contact_angle"]] = math.radians(70.0)
     diag[i, ND + D["N"]] = 30000.0
     args = (np.full(4, 50.0), np.full(8, -30.0), np.zeros(8), np.zeros(8), np.full(8, 88290.0), c, work, lim,
-            2e-4, R_W, 0.725, res, diag, np.array([0.0, 0.0065, 0.0, 0.0]), np.zeros(4), _SUP_IDX)
+            2e-4, R_W, 0.725, res, diag, np.array([0.0, 0.0065, 0.0, 0.0]), np.zeros(4), SUP_IDX)
     for _ in range(int(0.05 / 2e-4) + 2):                          # beyond the Y/Q persistence
         S.supervise_3d(*args)
     nadal = S.nadal_limit(math.radians(70.0), 0.3)
