@@ -59,9 +59,28 @@ def test_strips_of_a_parabolic_gap_carry_hertz_and_kalker(Rc, dz):
         t1 = _eval(pair, dz, 1e-5)[1][D["T_long"]]
         slope[name] = (t1 - t0) / 1e-5
     assert slope["strips"] == pytest.approx(slope["points"], rel=0.015)
-    # full slip: mu N, strip by strip
+    # full slip: mu N, strip by strip (to 1e-5: off the middle a strip's normal tilts across the
+    # crown, so it spins a little, and its traction turns along it)
     _, bs = _eval(stp, dz, 0.1)
-    assert math.hypot(bs[D["T_long"]], bs[D["T_lat"]]) == pytest.approx(0.3 * bs[D["N"]], rel=1e-9)
+    assert math.hypot(bs[D["T_long"]], bs[D["T_lat"]]) == pytest.approx(0.3 * bs[D["N"]], rel=1e-5)
+
+
+@pytest.mark.parametrize("Rc", [0.08, 0.3, 1.0])
+@pytest.mark.parametrize("dz", [-5e-5, -1.3e-4])
+def test_strips_of_a_parabolic_gap_carry_kalkers_spin_force(Rc, dz):
+    """The spin's lateral force (Kalker's C23): the strips' slope over the spin equals the point's
+    FASTSIM within 1 % (measured 0.66-0.87 %): the spin marched along each strip, L3 scaled by
+    kappa3 = 32 w / (9 pi b)."""
+    slope = {}
+    for name, pair in (("points", _synthetic(Rc, False)), ("strips", _synthetic(Rc, True))):
+        T = []
+        for wz in (0.0, 0.02):                    # spin phi = wz / V about the contact normal
+            b = np.zeros(DIAG_SIZE)
+            pair.evaluate([0.0, 0.0, dz], [0.0, 0.0, 0.0], [V, 0.0, 0.0], [0.0, V / 0.625, wz], 0.0, out=b)
+            T.append(b[D["T_lat"]])
+        slope[name] = (T[1] - T[0]) / (0.02 / V)
+    assert slope["points"] < 0.0
+    assert slope["strips"] == pytest.approx(slope["points"], rel=0.01)
 
 
 def _damping(pair, dz):

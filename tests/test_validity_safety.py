@@ -379,13 +379,13 @@ def test_a_wheelset_pressed_to_its_flange_root_warns_lateral_displacement_on_the
 
 @pytest.mark.parametrize("monitor, sets", [
     # the wheel-contact monitors fed by the 3D plant's real contact state, with limits below what
-    # the nominal test reaches; the flange contact: the left wheels pushed up their flange roots
-    # onto the flank (> 45 deg, about 1 kN; docs/contact.md "Flange contact")
+    # the nominal test reaches; the flange contact at its shipped limits (20 kN for 0.1 s): a very
+    # stiff lateral suspension pushes the left wheels up their flange roots onto the flank
+    # (50-55 deg, 23 kN; docs/contact.md "Flange contact")
     ("wheel_unloading", ["safety.wheel_unloading.warn=0.03", "safety.wheel_unloading.trip=0.05"]),
     ("lateral_displacement", ["test.y_disp_m=0.01", "vehicle_3d.k_sy_N_m=3e7",
                               "safety.lateral_displacement.trip=0.006"]),
-    ("flange_contact", ["test.y_disp_m=0.01", "vehicle_3d.k_sy_N_m=1e8", "vehicle_3d.k_py_N_m=5e7",
-                        "safety.flange_contact.warn=200", "safety.flange_contact.trip=500"]),
+    ("flange_contact", ["test.y_disp_m=0.01", "vehicle_3d.k_sy_N_m=1e9", "vehicle_3d.k_py_N_m=3e8"]),
     ("derailment_quotient", ["test.y_disp_m=0.01", "vehicle_3d.k_sy_N_m=3e7", "safety.lateral_displacement.warn=0.01",
                              "safety.lateral_displacement.trip=0.01", "safety.derailment_quotient.warn=0.05",
                              "safety.derailment_quotient.trip=0.08", "safety.derailment_quotient.persist_s=0.0"]),

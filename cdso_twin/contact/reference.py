@@ -51,7 +51,7 @@ from .layout import (
 )
 from .normal import DAMPING_RAMP
 from .polach import falling_friction, polach_forces
-from .strips import EDGE
+from .strips import EDGE, KAPPA3, NX_SPIN
 from .tangential import I_TKF, I_TLAW
 from .wheel_roller import WheelRollerPair
 from .zone import I_ZH, I_ZS0, I_ZS1, N_PARAMS_ZONE
@@ -224,7 +224,7 @@ class ReferenceContact:
         return x * x * (3.0 - 2.0 * x)
 
     def _kinematics(self, X, n, p, v, w, omega_r):
-        """(rel, t1, t2, V, xi, eta, phi, mu) at the contact point X with normal n."""
+        """(rel, t1, t2, V, xi, eta, phi, mu, rolling direction) at the contact point X with normal n."""
         P = self.P
         ey = np.array([0.0, 1.0, 0.0])
         t1 = np.cross(ey, n)
@@ -238,7 +238,28 @@ class ReferenceContact:
         xi, eta = rel @ t1 / V, rel @ t2 / V
         phi = (w - om * ey) @ n / V
         mu = falling_friction(P[I_MU0], P[I_FA], P[I_FB], math.hypot(rel @ t1, rel @ t2))
-        return rel, t1, t2, V, xi, eta, phi, mu
+        rdir = 1.0 if (v - v_r) @ t1 >= 0.0 else -1.0
+        return rel, t1, t2, V, xi, eta, phi, mu, rdir
+
+    @staticmethod
+    def _spin_march(rate, cr, k3, a, g0):
+        """FASTSIM's march along a strip of the rigid slip's part k3 x (the spin's), the deviation
+        from the strip's closed form integrated by the trapezoid rule in the cosine angle (the
+        nodes of :func:`.fastsim.strip_tables`)."""
+        th = np.arange(NX_SPIN + 1) * math.pi / NX_SPIN
+        x = a * np.cos(th)
+        wx = np.sin(th) * math.pi / NX_SPIN
+        unit = rate / cr if cr > 0.0 else np.zeros(2)
+        p = np.zeros(2)
+        dev = np.zeros(2)
+        for j in range(1, NX_SPIN + 1):
+            p = p + np.array([rate[0], rate[1] + k3 * 0.5 * (x[j - 1] + x[j])]) * (x[j - 1] - x[j])
+            bound = g0 * math.sin(th[j]) ** 2
+            norm = float(np.linalg.norm(p))
+            if norm > bound:
+                p = p * (bound / norm)
+            dev = dev + wx[j] * (p - min(cr * (a - x[j]), bound) * unit)
+        return a * dev
 
     def strips(self, pos, rotvec, vel, omega_body, omega_r):
         """The flange zone's strips in contact: list of dicts (u, X, n, delta, lam, N, T1, T2, F)."""
@@ -275,29 +296,38 @@ class ReferenceContact:
             Nh, a, b = self.normal_load(delta, A, B)
             cN = 0.75 * Nh / delta ** 1.5 * math.sqrt(B)
             ds = h / math.sqrt(1.0 - n[1] ** 2)
-            rel, t1, t2, V, xi, eta, phi, mu = self._kinematics(X, n, p, v, w, omega_r)
+            rel, t1, t2, V, xi, eta, phi, mu, rdir = self._kinematics(X, n, p, v, w, omega_r)
             x = min(max(delta / DAMPING_RAMP, 0.0), 1.0)
             damp = P[I_DAMP] * math.sqrt(B) * ds / (math.pi * math.sqrt(delta)) * x * x * (3.0 - 2.0 * x)
             N = cN * delta * ds - damp * (rel @ n)
             if N <= 0.0:
                 continue
             N *= lam
-            C11, C22, _, _ = kalker_coefficients(a / b, self.pair.nu)
+            C11, C22, C23, _ = kalker_coefficients(a / b, self.pair.nu)
             kappa = 3.0 * math.pi / 8.0 * math.sqrt(delta / B) / b
             L1 = kappa * 8.0 * a / (3.0 * P[I_G] * kf * C11)
             L2 = kappa * 8.0 * a / (3.0 * P[I_G] * kf * C22)
+            if rdir < 0.0:                               # rolling in -x: the mirror image
+                xi, phi = -xi, -phi
             rate = np.array([xi / L1, eta / L2])
             cr = float(np.linalg.norm(rate))
-            T = np.zeros(2)
+            pmax = 0.75 * N / (a * ds)                   # the strip's parabolic peak pressure
+            fv = np.zeros(2)
             if cr > 0.0:
-                pmax = 0.75 * N / (a * ds)               # the strip's parabolic peak pressure
                 xs = cr * a / (mu * pmax) - a            # where the adhesion meets the bound
                 def traction(xx, cr=cr, a=a, bound=mu * pmax):
                     return min(cr * (a - xx), bound * (1.0 - xx * xx / (a * a)))
 
                 f = quad(traction, -a, a, points=[xs] if -a < xs < a else None, epsabs=0.0, epsrel=1e-12,
                          limit=200)[0]
-                T = -f * ds * rate / cr
+                fv = f * rate / cr
+            if phi != 0.0:                               # the spin's part along the strip, marched
+                L3 = (KAPPA3 * math.sqrt(delta / B) / b * math.pi * a * a
+                      / (4.0 * P[I_G] * kf * math.sqrt(a * b) * C23))
+                fv = fv + self._spin_march(rate, cr, phi / L3, a, mu * pmax)
+            if rdir < 0.0:
+                fv[0] = -fv[0]
+            T = -fv * ds
             F = N * n + T[0] * t1 + T[1] * t2
             out.append(dict(u=u, X=X, n=n, delta=delta, lam=lam, N=N, T1=T[0], T2=T[1], F=F,
                             contact_angle=c["contact_angle"]))

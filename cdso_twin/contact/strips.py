@@ -26,10 +26,11 @@ roller (the slice gap of :func:`.detection.slice_gap`, its geometry by
   contact gives it (tests/test_strips.py). The normal damping of the pair is shared among the
   strips in the same way (a strip's share sqrt(B) ds / (pi sqrt(delta)) sums to 1 over an
   isolated contact) and fades in over :data:`.normal.DAMPING_RAMP` as for a point.
-- **tangential force** by the closed-form strip solution of Kalker's simplified theory
-  (:func:`.fastsim.strip_closed_form`, the FASTSIM strip without the spin's variation along the
-  strip): the strip's creepages at its own point (so the spin of the patch acts through the
-  creepage differences between strips), half length alpha = the Hertz semi-axis a at the strip's
+- **tangential force** by Kalker's simplified theory on the strip (FASTSIM's strip:
+  :func:`.fastsim.strip_closed_form` for the part of the rigid slip constant along it, the spin's
+  part phi x / L3 marched from the leading edge as in :func:`.fastsim.fastsim_forces_grid`): the
+  strip's creepages at its own point (the spin's variation across the strips acts through their
+  creepage differences), half length alpha = the Hertz semi-axis a at the strip's
   depth, a parabolic traction bound mu p with the strip's normal force, flexibilities
   L1 = kappa 8 a / (3 G C11 k), L2 = kappa 8 a / (3 G C22 k) at the strip's Hertz a, b (k: the
   law's factor on Kalker's coefficients, Polach's k_S for the Polach law, so that the creep slope
@@ -37,7 +38,9 @@ roller (the slice gap of :func:`.detection.slice_gap`, its geometry by
   |sigma| < w = sqrt(delta0 / B), wider than Hertz's b, and their half lengths a sqrt(delta /
   delta0) sum to a (pi / 2) w: with kappa = (3 pi / 8) w / b, a property of the strip's own A, B,
   their linear creep force is Kalker's, G a b C11 xi (FASTSIM's without kappa would be 1.67 times
-  it for a circular contact). Full slip is mu N, strip by strip.
+  it for a circular contact). The spin's flexibility is L3 = kappa3 pi a^2 / (4 G sqrt(a b) C23 k)
+  with kappa3 = (32 / (9 pi)) w / b, for which the strips' linear lateral force from spin,
+  (2/3) phi sum alpha^3 / L3, is Kalker's G (ab)^1.5 C23 phi. Full slip is mu N, strip by strip.
 
 Every strip's force is a continuous function of the pose and velocities (the grid is fixed, the
 approach of a strip goes through zero continuously), so the sum is too, whatever the topology of
@@ -69,7 +72,7 @@ import numpy as np
 from numba import njit
 
 from .detection import C_ZHI, C_ZLO, facing_frame, slice_gap
-from .fastsim import strip_closed_form
+from .fastsim import NX, strip_closed_form, strip_tables
 from .frames import rotation_matrix
 from .geometry import slice_newton, write_contact
 from .hertz import hertz_from_penetration
@@ -134,7 +137,7 @@ from .layout import (
 from .normal import DAMPING_RAMP
 from .polach import falling_friction
 from .splines import spline_value
-from .tangential import I_TKF, I_TLAW, contact_frame, creepages, rolling_speed
+from .tangential import I_TKF, I_TLAW, contact_frame, creepages, rolling_direction, rolling_speed
 from .zone import I_ZH, has_zone, zone_weight
 
 #: the flange-flank block of the diagnostics takes the strips steeper than this (rad)
@@ -153,6 +156,49 @@ _G_GAP_MIN = 31        # the deepest strip's gap
 _G_SIZE = 33
 #: the length of a row of the strips' diagnostics sums (:func:`strip_forces`)
 STRIP_SUMS = _G_SIZE
+
+
+#: the spin's flexibility factor of a strip (module docstring): L3 = KAPPA3 (w / b) L3_FASTSIM
+KAPPA3 = 32.0 / (9.0 * math.pi)
+#: elements along a strip for the spin's march (cosine spacing, as FASTSIM's NX)
+NX_SPIN = NX
+_CJ, _SJ, _WX = strip_tables(1, NX_SPIN)[3:]
+
+
+@njit(cache=True)
+def _spin_march(cx, cy, c, k3, alpha, g0):
+    """The spin's correction (force per unit width, N/m, along x and y) to the closed-form strip of
+    half length alpha with the constant traction rates (cx, cy) (|c|) and the parabolic bound
+    g0 (1 - x^2 / alpha^2): the lateral rate grows by k3 x (k3 = phi / L3) along the strip."""
+    ux = 0.0
+    uy = 0.0
+    if c > 0.0:
+        ux = cx / c
+        uy = cy / c
+    px = 0.0
+    py = 0.0
+    dvx = 0.0
+    dvy = 0.0
+    xp = alpha
+    for j in range(1, _CJ.shape[0]):
+        x = alpha * _CJ[j]
+        dx = xp - x
+        xm = 0.5 * (xp + x)
+        px += cx * dx
+        py += (cy + k3 * xm) * dx
+        gb = g0 * _SJ[j] * _SJ[j]
+        q2 = px * px + py * py
+        if q2 > gb * gb:
+            r = gb / math.sqrt(q2)
+            px *= r
+            py *= r
+        pc = c * (alpha - x)
+        if pc > gb:
+            pc = gb
+        dvx += _WX[j] * (px - pc * ux)
+        dvy += _WX[j] * (py - pc * uy)
+        xp = x
+    return alpha * dvx, alpha * dvy
 
 
 @njit(cache=True)
@@ -281,15 +327,31 @@ def strip_forces(px, py, pz, rx, ry, rz, vx, vy, vz, wx, wy, wz, omega_r, P, WT,
         kap = 0.375 * math.pi * math.sqrt(delta / B) / b
         L1 = kap * 8.0 * a / (3.0 * G * kf * C11)
         L2 = kap * 8.0 * a / (3.0 * G * kf * C22)
-        rx_ = xi / L1
+        # rolling in -x: the mirror image x -> -x of rolling in +x (as FASTSIM's)
+        rdir = rolling_direction(vx, vz, vrx, vrz, t1x, t1z)
+        xm_, phm = (xi, phi) if rdir >= 0.0 else (-xi, -phi)
+        rx_ = xm_ / L1
         ry_ = eta / L2
         g0 = 0.75 * mu * n / (a * ds)                      # mu times the strip's parabolic peak
         f, kappa, c = strip_closed_form(rx_, ry_, a, g0, a * a)
-        T1 = 0.0
-        T2 = 0.0
+        fx = 0.0
+        fy = 0.0
         if c > 0.0:
-            T1 = -f * ds * rx_ / c
-            T2 = -f * ds * ry_ / c
+            fx = f * rx_ / c
+            fy = f * ry_ / c
+        if phm != 0.0:
+            # the spin's part of the rigid slip along the strip, phi x / L3: marched from the
+            # leading edge and only its deviation from the closed form integrated (FASTSIM's
+            # scheme, .fastsim.fastsim_forces_grid); L3 = kappa3 FASTSIM's, kappa3 = 32 w / (9 pi b):
+            # the strips of an isolated contact then sum to Kalker's G (ab)^1.5 C23 phi
+            L3 = KAPPA3 * math.sqrt(delta / B) / b * math.pi * a * a / (4.0 * G * kf * math.sqrt(a * b) * C23)
+            dfx, dfy = _spin_march(rx_, ry_, c, phm / L3, a, g0)
+            fx += dfx
+            fy += dfy
+        if rdir < 0.0:
+            fx = -fx
+        T1 = -fx * ds
+        T2 = -fy * ds
         Fx = n * nx + T1 * t1x + T2 * t2x
         Fy = n * ny + T1 * t1y + T2 * t2y
         Fz = n * nz + T1 * t1z + T2 * t2z
