@@ -175,3 +175,53 @@ def test_strip_blocks_split_flange_root_and_flank():
     root = sum(c["N"] for c in cts if c.get("strip") and abs(c["contact_angle"]) <= math.pi / 4)
     got = {round(math.degrees(blk[D["contact_angle"]])) > 45: blk[D["N"]] for blk in blocks}
     assert got[True] == pytest.approx(flank, rel=1e-9) and got[False] == pytest.approx(root, rel=1e-9)
+
+
+def test_a_contact_in_the_blend_band_keeps_hertz_and_kalker():
+    """A patch across the band where points hand over to strips (lambda 0.5 at its middle): the
+    point's share (1 - lambda) and the strips' (lambda each) add up to Hertz's N and Kalker's
+    creep slope (the strips' whole force, normal and tangential, is carried by lambda)."""
+    pts, mix = _synthetic(0.3, False), _synthetic(0.3, True)
+    s_mid = pts.contacts([0.0, 0.0, -1.3e-4], [0.0, 0.0, 0.0])[0]["s_wheel"]
+    mix.params[[I_ZS0, I_ZS1]] = s_mid + 5e-3, s_mid - 5e-3
+    _, bp = _eval(pts, -1.3e-4)
+    _, bm = _eval(mix, -1.3e-4)
+    N_mix = sum(bm[k * ND + D["N"]] for k in range(NCONT))
+    assert bm[D["active"]] == 1.0 and 2.0 in [bm[k * ND] for k in range(NCONT)]      # a point and strips
+    assert N_mix == pytest.approx(bp[D["N"]], rel=2e-3)
+    slope = {}
+    for name, pair in (("points", pts), ("blend", mix)):
+        t = [sum(_eval(pair, -1.3e-4, xi)[1][k * ND + D["T_long"]] for k in range(NCONT)) for xi in (0.0, 1e-5)]
+        slope[name] = (t[1] - t[0]) / 1e-5
+    assert slope["blend"] == pytest.approx(slope["points"], rel=0.02)
+
+
+def test_strip_blocks_take_the_last_slots_when_the_points_fill_them():
+    """The two strip groups always get a block each: after 3 or 4 point blocks they take blocks 2
+    and 3 (the points' forces are applied all the same)."""
+    from cdso_twin.contact.strips import STRIP_SUMS, write_strip_blocks
+    sums = np.zeros((2, STRIP_SUMS))
+    sums[:, 0] = 1e4, 2e3                                  # N of the root and flank groups
+    sums[:, 6], sums[:, 8] = 1e4, 2e3                      # their normals (weighted sums)
+    for n_points, used in ((0, 2), (1, 3), (2, 4), (3, 4), (4, 4)):
+        out = np.zeros(DIAG_SIZE)
+        for k in range(n_points):
+            out[k * ND + D["active"]] = 1.0
+        assert write_strip_blocks(sums, n_points, out) == used
+        blocks = [out[k * ND + D["active"]] for k in range(NCONT)]
+        assert blocks.count(2.0) == 2 and blocks[used - 2:used] == [2.0, 2.0]
+        assert sorted(out[k * ND + D["N"]] for k in range(NCONT) if blocks[k] == 2.0) == [2e3, 1e4]
+
+
+@pytest.mark.parametrize("law", ["polach", "fastsim"])
+def test_rolling_backwards_is_the_mirror_image_on_the_flange(law):
+    """On the flange (strips, spin marched along them; the tread points with the pair's law) the
+    state reflected in x, rolling the other way, gives the reflected forces: (-Fx, Fy, Fz). (Polach's
+    spin term used to keep its sign: 60 kN of Fy apart at 6.6 mm.)"""
+    pair = WheelRollerPair(side="left", r_wheel=0.625, r_roller=0.725, mu=0.3, damping=2e5, tangential_law=law)
+    pos, yaw = [1e-4, 6.6e-3, -1.0e-4], 2e-3
+    f = pair.evaluate(pos, [0.0, 0.0, yaw], [0.01, 0.002, 0.0], [0.001, V / 0.625 * 1.002, 0.01], -V / 0.725)
+    g = pair.evaluate([-pos[0], pos[1], pos[2]], [0.0, 0.0, -yaw], [-0.01, 0.002, 0.0],
+                      [0.001, -V / 0.625 * 1.002, -0.01], V / 0.725)
+    assert abs(f[0]) > 1e3 and abs(f[1]) > 1e5                        # on the flange, braking
+    np.testing.assert_allclose(g[:3], [-f[0], f[1], f[2]], rtol=1e-9, atol=1e-6 * abs(f[1]))

@@ -302,7 +302,6 @@ class ReferenceContact:
             N = cN * delta * ds - damp * (rel @ n)
             if N <= 0.0:
                 continue
-            N *= lam
             C11, C22, C23, _ = kalker_coefficients(a / b, self.pair.nu)
             kappa = 3.0 * math.pi / 8.0 * math.sqrt(delta / B) / b
             L1 = kappa * 8.0 * a / (3.0 * P[I_G] * kf * C11)
@@ -327,7 +326,7 @@ class ReferenceContact:
                 fv = fv + self._spin_march(rate, cr, phi / L3, a, mu * pmax)
             if rdir < 0.0:
                 fv[0] = -fv[0]
-            T = -fv * ds
+            N, T = lam * N, -fv * ds * lam               # the whole strip, carried by its share
             F = N * n + T[0] * t1 + T[1] * t2
             out.append(dict(u=u, X=X, n=n, delta=delta, lam=lam, N=N, T1=T[0], T2=T[1], F=F,
                             contact_angle=c["contact_angle"]))
@@ -364,8 +363,9 @@ class ReferenceContact:
             phi = (w - om * ey) @ n / V
             mu = falling_friction(P[I_MU0], P[I_FA], P[I_FB], math.hypot(rel @ t1, rel @ t2))
             C11, C22, C23, _ = kalker_coefficients(a / b, self.pair.nu)
-            Fx, Fy = polach_forces.py_func(xi, eta, phi, N, mu, P[I_G], a, b, C11, C22, C23,
-                                           P[I_KA], P[I_KS])
+            rolling_back = (v - v_r) @ t1 < 0.0               # Polach's spin term, mirrored
+            Fx, Fy = polach_forces.py_func(xi, eta, -phi if rolling_back else phi, N, mu, P[I_G], a, b, C11, C22,
+                                           C23, P[I_KA], P[I_KS])
             if lam > 0.0:
                 N, Fx, Fy = N * (1.0 - lam), Fx * (1.0 - lam), Fy * (1.0 - lam)
             F = N * n - Fx * t1 - Fy * t2

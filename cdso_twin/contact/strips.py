@@ -33,8 +33,8 @@ roller (the slice gap of :func:`.detection.slice_gap`, its geometry by
   creepage differences), half length alpha = the Hertz semi-axis a at the strip's
   depth, a parabolic traction bound mu p with the strip's normal force, flexibilities
   L1 = kappa 8 a / (3 G C11 k), L2 = kappa 8 a / (3 G C22 k) at the strip's Hertz a, b (k: the
-  law's factor on Kalker's coefficients, Polach's k_S for the Polach law, so that the creep slope
-  at small creepage is the tread law's). The strips of an isolated contact span the overlap,
+  law's factor on Kalker's coefficients, (k_A + k_S) / 2 for the Polach law, its slope at small
+  creepage, so that the creep slope there is the tread law's). The strips of an isolated contact span the overlap,
   |sigma| < w = sqrt(delta0 / B), wider than Hertz's b, and their half lengths a sqrt(delta /
   delta0) sum to a (pi / 2) w: with kappa = (3 pi / 8) w / b, a property of the strip's own A, B,
   their linear creep force is Kalker's, G a b C11 xi (FASTSIM's without kappa would be 1.67 times
@@ -158,6 +158,9 @@ _G_SIZE = 33
 STRIP_SUMS = _G_SIZE
 
 
+#: a strip whose estimated gap (the slice's second-order estimate, then a few Newton steps in theta)
+#: is above this is not in contact (m); below it, its exact approach at its point decides
+PRE_GAP = 5.0e-5
 #: the spin's flexibility factor of a strip (module docstring): L3 = KAPPA3 (w / b) L3_FASTSIM
 KAPPA3 = 32.0 / (9.0 * math.pi)
 #: elements along a strip for the spin's march (cosine spacing, as FASTSIM's NX)
@@ -259,13 +262,13 @@ def strip_forces(px, py, pz, rx, ry, rz, vx, vy, vz, wx, wy, wz, omega_r, P, WT,
             continue
         gs, dth = slice_gap(u, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22,
                              ex, ey, ez, tx, ty, tz, th0, P, WT, RT, tables)
-        if gs >= 0.0:
-            continue
+        if gs >= PRE_GAP:       # the estimates may lie a few um above the true minimum: a margin,
+            continue            # so that a strip's approach (exact, below) decides its contact
         # the strip's point: Newton in theta from the slice's second-order estimate (exact where
         # the wheel is yawed, as the point contact's refinement is)
         gs, th = slice_newton(u, th0 + dth, spline_value(WT, wy0, wh, wn, u), px, py, pz,
                               R00, R01, R02, R10, R11, R12, R20, R21, R22, P, RT)
-        if gs >= 0.0:
+        if gs >= PRE_GAP:
             continue
         if not write_contact(u, th, 0, 0.0, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22,
                              P, WT, RT, sb):
@@ -315,7 +318,9 @@ def strip_forces(px, py, pz, rx, ry, rz, vx, vy, vz, wx, wy, wz, omega_r, P, WT,
         n = cN * delta * ds + cd * ddelta
         if n <= 0.0:
             continue
-        n *= lam
+        # the strip's forces are computed whole, then carried by the share lam (the zone's and the
+        # table end's): the creep stiffness of a strip does not depend on its normal force, so
+        # scaling n alone would leave the tangential force whole
         V = rolling_speed(vx, vz, vrx, vrz, t1x, t1z, P)
         xi, eta, phi, w1, w2 = creepages(relx, rely, relz, V, wx, wy, wz, om, nx, ny, nz,
                                          t1x, t1y, t1z, t2x, t2y, t2z)
@@ -350,8 +355,9 @@ def strip_forces(px, py, pz, rx, ry, rz, vx, vy, vz, wx, wy, wz, omega_r, P, WT,
             fy += dfy
         if rdir < 0.0:
             fx = -fx
-        T1 = -fx * ds
-        T2 = -fy * ds
+        n *= lam
+        T1 = -fx * ds * lam
+        T2 = -fy * ds * lam
         Fx = n * nx + T1 * t1x + T2 * t2x
         Fy = n * ny + T1 * t1y + T2 * t2y
         Fz = n * nz + T1 * t1z + T2 * t2z
@@ -389,7 +395,7 @@ def strip_forces(px, py, pz, rx, ry, rz, vx, vy, vz, wx, wy, wz, omega_r, P, WT,
         S[_G_W] += 0.5 * ds
         if a > S[_G_A]:
             S[_G_A] = a
-        pk = 0.75 * n / (a * ds)
+        pk = 0.75 * n / (lam * a * ds)
         if pk > S[_G_P0]:
             S[_G_P0] = pk
         if delta > S[_G_DMAX]:
@@ -408,13 +414,18 @@ def strip_forces(px, py, pz, rx, ry, rz, vx, vy, vz, wx, wy, wz, omega_r, P, WT,
 @njit(cache=True)
 def write_strip_blocks(sums, nblocks, out):
     """Write the strip groups that carry force into the diagnostics after the nblocks point
-    contacts (the last blocks are taken if all NCONT are used); returns the blocks in use."""
+    contacts (if all NCONT blocks would not hold them, they take the last ones, in order); returns
+    the blocks in use."""
+    ng = 0
+    for g in range(2):
+        if sums[g, _G_N] > 0.0:
+            ng += 1
+    k = nblocks if nblocks <= NCONT - ng else NCONT - ng
     for g in range(2):
         S = sums[g]
         N = S[_G_N]
         if N <= 0.0:
             continue
-        k = nblocks if nblocks < NCONT else NCONT - 1
         o = k * ND
         iN = 1.0 / N
         nn = math.sqrt(S[_G_NX] ** 2 + S[_G_NY] ** 2 + S[_G_NZ] ** 2)
@@ -451,5 +462,5 @@ def write_strip_blocks(sums, nblocks, out):
         out[o + D_KR_ROLL] = S[_G_IDEEP + 5]
         out[o + D_KR_LAT] = S[_G_IDEEP + 6]
         out[o + D_K_N] = S[_G_KN]
-        nblocks = k + 1
-    return nblocks
+        k += 1
+    return k if k > nblocks else nblocks

@@ -94,7 +94,7 @@ def tangential_forces(xi, eta, phi, w1, w2, N, a, b, P, KT, rdir=1.0):
     """Tangential forces on the wheel (T_long along t1, T_lat along t2, N) and the friction
     coefficient mu, for the normal force N and the Hertz semi-axes a, b; P the parameter vector
     (friction, G, k_A, k_S, the tangential law), KT the Kalker table (:func:`.kalker.kalker_table`),
-    rdir the rolling direction (:func:`rolling_direction`; Polach does not depend on it)."""
+    rdir the rolling direction (:func:`rolling_direction`; for Polach, the sign of its spin term)."""
     mu = falling_friction(P[I_MU0], P[I_FA], P[I_FB], math.sqrt(w1 * w1 + w2 * w2))
     C11, C22, C23, C33 = kalker_lookup(KT, a / b) if b > 0.0 else (0.0, 0.0, 0.0, 0.0)
     law = P[I_TLAW] if P.shape[0] > I_TLAW else 0.0
@@ -103,7 +103,10 @@ def tangential_forces(xi, eta, phi, w1, w2, N, a, b, P, KT, rdir=1.0):
     elif law == 2.0:
         Fp1, Fp2 = fastrip_forces(xi, eta, phi, N, mu, P[I_G], a, b, C11, C22, C23, P[I_TKF], rdir)
     else:
-        Fp1, Fp2 = polach_forces(xi, eta, phi, N, mu, P[I_G], a, b, C11, C22, C23, P[I_KA], P[I_KS])
+        # Polach's spin term is written for rolling in +x: rolling in -x is its mirror image, in
+        # which the spin changes sign (xi too, but Polach is odd in xi, and Fx turns back with it)
+        Fp1, Fp2 = polach_forces(xi, eta, phi if rdir >= 0.0 else -phi, N, mu, P[I_G], a, b, C11, C22, C23,
+                                 P[I_KA], P[I_KS])
     return -Fp1, -Fp2, mu
 
 

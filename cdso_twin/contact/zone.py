@@ -19,7 +19,8 @@ I_ZS0, I_ZS1, I_ZH = N_PARAMS_TANGENTIAL, N_PARAMS_TANGENTIAL + 1, N_PARAMS_TANG
 N_PARAMS_ZONE = N_PARAMS_TANGENTIAL + 3
 #: a scanned slice of the flange zone less open than this arms the strips (m): while the warm
 #: start reuses a scan (the wheel within 0.1 mm and 0.2 mrad of it, :mod:`.detection`) a strip
-#: closes by at most ~0.6 mm, and a minimum hides between two 1 mm slices by at most ~0.35 mm
+#: closes by at most ~0.9 mm (at 70 deg with every limit reached at once), and a minimum hides
+#: between two 1 mm slices by at most ~0.35 mm
 ZONE_ARM = 1.5e-3
 
 
