@@ -86,15 +86,37 @@ class Contact3DParams(Validated):
                                 doc="normal contact damping per contact (about 10 % of critical)")
     v_min_m_s: float = param(unit="m/s", gt=0.0, plants=_3D,
                              doc="floor of the rolling speed in the creepages")
+    flange_strips: bool = param(plants=_3D,
+                                doc="the flange root and flange as a distributed (strip) contact, continuous up to "
+                                    "the gauge corner; false: Hertz points everywhere (docs/contact.md, "
+                                    "'Flange contact')")
+    flange_zone_start_deg: float = param(unit="deg", gt=0.0, lt=90.0, plants=_3D,
+                                         doc="wheel profile slope where the strips start to take over from the points")
+    flange_zone_end_deg: float = param(unit="deg", gt=0.0, lt=90.0, plants=_3D,
+                                       doc="wheel profile slope from which the strips carry the whole contact")
+    strip_step_mm: float = param(unit="mm", gt=0.0, le=1.0, plants=_3D,
+                                 doc="spacing of the strips in the wheel's lateral coordinate")
 
     def _check(self, source: str, prefix: str) -> None:
         from .contact.profiles import ProfileError
         p = f"{prefix}." if prefix else ""
+        if not self.flange_zone_start_deg < self.flange_zone_end_deg:
+            raise ParameterError(source, p + "flange_zone_end_deg",
+                                 f"must be above flange_zone_start_deg ({self.flange_zone_start_deg!r}), "
+                                 f"got {self.flange_zone_end_deg!r}")
         for key in ("wheel_profile", "roller_profile"):
             try:
-                load_profile_ref(getattr(self, key), "wheel" if key == "wheel_profile" else "rail")
+                prof = load_profile_ref(getattr(self, key), "wheel" if key == "wheel_profile" else "rail")
             except ProfileError as exc:
                 raise ParameterError(source, p + key, str(exc)) from None
+            if key == "wheel_profile" and self.flange_strips:     # the flange zone must exist on it
+                from .contact.profiles import wheel_s1002
+                from .contact.wheel_roller import flange_zone_bounds
+                try:
+                    flange_zone_bounds(prof or wheel_s1002(), self.flange_zone_start_deg, self.flange_zone_end_deg)
+                except ProfileError as exc:
+                    raise ParameterError(source, p + "flange_zone_end_deg",
+                                         f"{exc} (set flange_strips = false for Hertz points everywhere)") from None
 
 
 def load_profile_ref(ref: str, kind: str):

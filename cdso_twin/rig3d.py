@@ -191,7 +191,10 @@ def make_pairs(rig: RigParams, vehicle: VehicleParams, x_rollers) -> list[WheelR
                                      G=rig.patch.G_Pa, damping=rig.contact3d.damping_Ns_m,
                                      friction=friction, v_min=rig.contact3d.v_min_m_s,
                                      tangential_law=rig.patch.tangential_law,       # the rig patch's law
-                                     kalker_factor=rig.patch.kalker_factor))
+                                     kalker_factor=rig.patch.kalker_factor,
+                                     flange_zone_deg=((c3.flange_zone_start_deg, c3.flange_zone_end_deg)
+                                                      if c3.flange_strips else None),
+                                     strip_step=1e-3 * c3.strip_step_mm))
     return pairs
 
 

@@ -308,6 +308,50 @@ def test_wheels_pressed_onto_the_gauge_corner():
     assert flank and 0.0 < max(flank) < 2e4
 
 
+def test_flange_strips_come_from_the_rig_set():
+    """rig.contact3d's flange_strips, flange_zone_start_deg / _end_deg and strip_step_mm reach the
+    8 pairs; with flange_strips = false the pairs have no flange zone (Hertz points everywhere)."""
+    from cdso_twin.contact.profiles import wheel_s1002
+    from cdso_twin.contact.wheel_roller import flange_zone_bounds
+    from cdso_twin.contact.zone import I_ZH, I_ZS0, I_ZS1
+    from cdso_twin.rig3d import make_pairs
+    x = np.zeros(4)
+    for sets, zone in ((["rig.contact3d.flange_zone_start_deg=12", "rig.contact3d.flange_zone_end_deg=20",
+                         "rig.contact3d.strip_step_mm=0.05"], (12.0, 20.0, 5e-5)),
+                       ([], (14.0, 18.0, 1e-4)), (["rig.contact3d.flange_strips=false"], None)):
+        sc = load_scenario(NOMINAL, sets)
+        for pair in make_pairs(sc.rig, sc.vehicle, x):
+            if zone is None:
+                assert pair.params[I_ZH] == 0.0 and pair.flange_zone_deg is None
+            else:
+                s0, s1 = flange_zone_bounds(wheel_s1002(), zone[0], zone[1])
+                assert tuple(pair.params[[I_ZS0, I_ZS1, I_ZH]]) == pytest.approx((s0, s1, zone[2]))
+
+
+@pytest.mark.parametrize("sets, message", [
+    (["rig.contact3d.flange_zone_end_deg=12"],
+     "'rig.contact3d.flange_zone_end_deg': must be above flange_zone_start_deg (14.0), got 12.0"),
+    (["rig.contact3d.flange_zone_end_deg=85"],
+     "'rig.contact3d.flange_zone_end_deg': S1002: the wheel profile's slope never reaches 85.0 deg on the "
+     "flange side (set flange_strips = false for Hertz points everywhere)"),
+    (["rig.contact3d.strip_step_mm=0"], "'rig.contact3d.strip_step_mm': must be > 0.0, got 0.0"),
+])
+def test_flange_zone_errors_name_the_key(sets, message):
+    from cdso_twin.params import ParameterError
+    with pytest.raises(ParameterError) as err:
+        load_scenario(NOMINAL, sets)
+    assert str(err.value).endswith(message)
+
+
+def test_points_only_still_fail_at_the_gauge_corner():
+    """The run of test_wheels_pressed_onto_the_gauge_corner with rig.contact3d.flange_strips = false
+    (Hertz points everywhere, the model before issue 8): the solver gives up while the vehicle
+    settles, as it did then."""
+    loop, res = _flange_run("test.y_disp_m=0.01", "vehicle_3d.k_sy_N_m=1e8", "vehicle_3d.k_py_N_m=5e7",
+                            "rig.contact3d.flange_strips=false")
+    assert res.status == "failed" and "diverged" in res.error, res.error
+
+
 def test_e464_geometry_comes_from_its_sets():
     """The dimensions that were numbers in the code are keys of models/e464_3d.toml now, with the
     E464's values unchanged (issue 9): links at the carbody ends +-15.75 m / 2, 1 m traction rods,
