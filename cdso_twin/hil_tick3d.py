@@ -139,9 +139,9 @@ class Tick3D:
         self._call = tick_3d.compile(sig)
 
     def usable(self) -> bool:
-        """Whether this tick can be the one call: the builtin WSP at ideal I/O in the fused tick,
-        a fresh evaluation of the element to sample from (as :meth:`Rig3DPlant.measure` would
-        without ``exact``), the supervisor on."""
+        """Whether this tick can be the one call: the builtin WSP at ideal I/O in the fused tick
+        and a fresh evaluation of the element to sample from (as :meth:`Rig3DPlant.measure` would
+        without ``exact``)."""
         pl = self.plant
         return self.fused.wsp_fast and pl._n_calls[0] != pl._calls_measured
 

@@ -118,6 +118,45 @@ def strip_closed_form(cx: float, cy: float, alpha: float, g0: float, a2: float) 
     return f, kappa, c
 
 
+@njit(cache=True, inline="always")
+def spin_march(cx: float, cy: float, c: float, phi: float, L3: float, alpha: float, gs: float,
+               CJ: np.ndarray, SJ: np.ndarray, WX: np.ndarray) -> tuple[float, float]:
+    """The spin's correction (force per unit width, N/m, along x and y) to the closed-form strip of
+    half length alpha (:func:`strip_closed_form`) with the constant traction rates (cx, cy) (|c|):
+    the lateral rate grows by phi x / L3 along the strip, marched element by element from the
+    leading edge at the nodes x_j = alpha CJ[j] (:func:`strip_tables`), under the bound
+    gs SJ[j]^2, and only the deviation from the closed form integrated (weights WX)."""
+    ux = 0.0
+    uy = 0.0
+    if c > 0.0:
+        ux = cx / c
+        uy = cy / c
+    px = 0.0
+    py = 0.0
+    dvx = 0.0
+    dvy = 0.0
+    xp = alpha
+    for j in range(1, CJ.shape[0]):
+        x = alpha * CJ[j]
+        dx = xp - x
+        xm = 0.5 * (xp + x)
+        px += cx * dx
+        py += (cy + phi * xm / L3) * dx
+        gb = gs * SJ[j] * SJ[j]
+        q2 = px * px + py * py
+        if q2 > gb * gb:
+            r = gb / math.sqrt(q2)
+            px *= r
+            py *= r
+        pc = c * (alpha - x)
+        if pc > gb:
+            pc = gb
+        dvx += WX[j] * (px - pc * ux)
+        dvy += WX[j] * (py - pc * uy)
+        xp = x
+    return alpha * dvx, alpha * dvy
+
+
 @njit(cache=True)
 def fastsim_forces_grid(xi: float, eta: float, phi: float, N: float, mu: float, G: float, a: float, b: float,
                         C11: float, C22: float, C23: float, kf: float, rdir: float,
@@ -131,7 +170,6 @@ def fastsim_forces_grid(xi: float, eta: float, phi: float, N: float, mu: float, 
         phi = -phi
     L1, L2, L3 = flexibilities(a, b, G, kf * C11, kf * C22, kf * C23)
     ny = ETA.shape[0]
-    nx = CJ.shape[0] - 1
     full = 0.0                                     # the strips' full-slip sum: exactly mu N after this
     for i in range(ny):
         full += W[i] * S[i] * S[i] * S[i]
@@ -152,37 +190,9 @@ def fastsim_forces_grid(xi: float, eta: float, phi: float, N: float, mu: float, 
             fy = f * cy / c
         if phi != 0.0:
             # march the spin's rate phi x / L3 and integrate the deviation from the closed form
-            ux = 0.0
-            uy = 0.0
-            if c > 0.0:
-                ux = cx / c
-                uy = cy / c
-            px = 0.0
-            py = 0.0
-            dvx = 0.0
-            dvy = 0.0
-            xp = alpha
-            s2 = S[i] * S[i]
-            for j in range(1, nx + 1):
-                x = alpha * CJ[j]
-                dx = xp - x
-                xm = 0.5 * (xp + x)
-                px += cx * dx
-                py += (cy + phi * xm / L3) * dx
-                gb = g0 * s2 * SJ[j] * SJ[j]
-                q2 = px * px + py * py
-                if q2 > gb * gb:
-                    r = gb / math.sqrt(q2)
-                    px *= r
-                    py *= r
-                pc = c * (alpha - x)
-                if pc > gb:
-                    pc = gb
-                dvx += WX[j] * (px - pc * ux)
-                dvy += WX[j] * (py - pc * uy)
-                xp = x
-            fx += alpha * dvx
-            fy += alpha * dvy
+            dfx, dfy = spin_march(cx, cy, c, phi, L3, alpha, g0 * (S[i] * S[i]), CJ, SJ, WX)
+            fx += dfx
+            fy += dfy
         wi = W[i] * b
         Fx += wi * fx
         Fy += wi * fy

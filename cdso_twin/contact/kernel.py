@@ -66,7 +66,7 @@ from .layout import (
 )
 from .normal import normal_force
 from .strips import STRIP_SUMS, strip_forces, write_strip_blocks, zone_armed
-from .tangential import contact_frame, creepages, rolling_direction, rolling_speed, tangential_forces
+from .tangential import creepages, point_load, point_slip, rolling_direction, rolling_speed, tangential_forces
 from .zone import has_zone, zone_weight
 
 # coordinates of the ObjectGenericODE2 (wheelset node, roller node)
@@ -148,25 +148,9 @@ def _contact_forces(n, buf, px, py, pz, rx, ry, rz, vx, vy, vz, wbx, wby, wbz, o
         ny = buf[o + D_NY]
         nz = buf[o + D_NZ]
         delta = buf[o + D_DELTA]
-        t1x, t1y, t1z, t2x, t2y, t2z = contact_frame(nx, ny, nz)
-        # velocities of wheel and roller material at the contact point
-        ax = cx - px
-        ay = cy - py
-        az = cz - pz
-        vwx = vx + wy * az - wz * ay
-        vwy = vy + wz * ax - wx * az
-        vwz = vz + wx * ay - wy * ax
-        if rail:
-            vrx, vrz = 0.0, 0.0
-            om = 0.0
-        else:
-            vrx = omega_r * (cz - zc)
-            vrz = -omega_r * (cx - xc)
-            om = omega_r
-        relx = vwx - vrx
-        rely = vwy
-        relz = vwz - vrz
-        ddelta = -(relx * nx + rely * ny + relz * nz)
+        # the frame, and the velocities of wheel and roller material at the contact point
+        (t1x, t1y, t1z, t2x, t2y, t2z, ax, ay, az, vrx, vrz, om, relx, rely, relz,
+         ddelta) = point_slip(cx, cy, cz, nx, ny, nz, px, py, pz, vx, vy, vz, wx, wy, wz, omega_r, rail, xc, zc)
         N, kn, a, b, p0 = normal_force(delta, ddelta, buf[o + D_CURV_A], buf[o + D_CURV_B], P[I_ESTAR],
                                        P[I_DAMP])
         V = rolling_speed(vx, vz, vrx, vrz, t1x, t1z, P)
@@ -178,17 +162,15 @@ def _contact_forces(n, buf, px, py, pz, rx, ry, rz, vx, vy, vz, wbx, wby, wbz, o
             N *= 1.0 - lam
             T1 *= 1.0 - lam
             T2 *= 1.0 - lam
-        Fx = N * nx + T1 * t1x + T2 * t2x
-        Fy = N * ny + T1 * t1y + T2 * t2y
-        Fz = N * nz + T1 * t1z + T2 * t2z
+        Fx, Fy, Fz, mx, my, mz, tr = point_load(N, T1, T2, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, ax, ay, az,
+                                                cx, cz, rail, xc, zc)
         FX += Fx
         FY += Fy
         FZ += Fz
-        MX += ay * Fz - az * Fy
-        MY += az * Fx - ax * Fz
-        MZ += ax * Fy - ay * Fx
-        if not rail:
-            TR -= (cz - zc) * Fx - (cx - xc) * Fz
+        MX += mx
+        MY += my
+        MZ += mz
+        TR -= tr
         buf[o + D_N] = N
         buf[o + D_T_LONG] = T1
         buf[o + D_T_LAT] = T2

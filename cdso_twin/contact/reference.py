@@ -349,22 +349,12 @@ class ReferenceContact:
             n, X = c["n"], c["X"]
             lam = self.zone_weight(c["u"])
             Ne, a, b = self.normal_load(c["delta"], c["A"], c["B"])
-            t1 = np.cross(ey, n)
-            t1 /= np.linalg.norm(t1)
-            t2 = np.cross(n, t1)
-            v_w = v + np.cross(w, X - p)
-            om = 0.0 if self.rail else omega_r
-            v_r = np.cross(om * ey, X - self.axis)
-            rel = v_w - v_r
+            rel, t1, t2, V, xi, eta, phi, mu, rdir = self._kinematics(X, n, p, v, w, omega_r)
             x = min(max(c["delta"] / DAMPING_RAMP, 0.0), 1.0)      # damping faded in (smoothstep)
             N = max(Ne - P[I_DAMP] * x * x * (3.0 - 2.0 * x) * (rel @ n), 0.0)
-            V = max(abs((v - v_r) @ t1), P[I_VMIN])
-            xi, eta = rel @ t1 / V, rel @ t2 / V
-            phi = (w - om * ey) @ n / V
-            mu = falling_friction(P[I_MU0], P[I_FA], P[I_FB], math.hypot(rel @ t1, rel @ t2))
             C11, C22, C23, _ = kalker_coefficients(a / b, self.pair.nu)
-            rolling_back = (v - v_r) @ t1 < 0.0               # Polach's spin term, mirrored
-            Fx, Fy = polach_forces.py_func(xi, eta, -phi if rolling_back else phi, N, mu, P[I_G], a, b, C11, C22,
+            # Polach's spin term, mirrored when rolling in -x
+            Fx, Fy = polach_forces.py_func(xi, eta, phi if rdir > 0.0 else -phi, N, mu, P[I_G], a, b, C11, C22,
                                            C23, P[I_KA], P[I_KS])
             if lam > 0.0:
                 N, Fx, Fy = N * (1.0 - lam), Fx * (1.0 - lam), Fy * (1.0 - lam)

@@ -72,7 +72,7 @@ import numpy as np
 from numba import njit
 
 from .detection import C_ZHI, C_ZLO, facing_frame, slice_gap
-from .fastsim import NX, strip_closed_form, strip_tables
+from .fastsim import NX, spin_march, strip_closed_form, strip_tables
 from .frames import rotation_matrix
 from .geometry import slice_newton, write_contact
 from .hertz import hertz_from_penetration
@@ -137,7 +137,7 @@ from .layout import (
 from .normal import DAMPING_RAMP
 from .polach import falling_friction
 from .splines import spline_value
-from .tangential import I_TKF, I_TLAW, contact_frame, creepages, rolling_direction, rolling_speed
+from .tangential import I_TKF, I_TLAW, creepages, point_load, point_slip, rolling_direction, rolling_speed
 from .zone import I_ZH, has_zone, zone_weight
 
 #: the flange-flank block of the diagnostics takes the strips steeper than this (rad)
@@ -166,42 +166,6 @@ KAPPA3 = 32.0 / (9.0 * math.pi)
 #: elements along a strip for the spin's march (cosine spacing, as FASTSIM's NX)
 NX_SPIN = NX
 _CJ, _SJ, _WX = strip_tables(1, NX_SPIN)[3:]
-
-
-@njit(cache=True)
-def _spin_march(cx, cy, c, k3, alpha, g0):
-    """The spin's correction (force per unit width, N/m, along x and y) to the closed-form strip of
-    half length alpha with the constant traction rates (cx, cy) (|c|) and the parabolic bound
-    g0 (1 - x^2 / alpha^2): the lateral rate grows by k3 x (k3 = phi / L3) along the strip."""
-    ux = 0.0
-    uy = 0.0
-    if c > 0.0:
-        ux = cx / c
-        uy = cy / c
-    px = 0.0
-    py = 0.0
-    dvx = 0.0
-    dvy = 0.0
-    xp = alpha
-    for j in range(1, _CJ.shape[0]):
-        x = alpha * _CJ[j]
-        dx = xp - x
-        xm = 0.5 * (xp + x)
-        px += cx * dx
-        py += (cy + k3 * xm) * dx
-        gb = g0 * _SJ[j] * _SJ[j]
-        q2 = px * px + py * py
-        if q2 > gb * gb:
-            r = gb / math.sqrt(q2)
-            px *= r
-            py *= r
-        pc = c * (alpha - x)
-        if pc > gb:
-            pc = gb
-        dvx += _WX[j] * (px - pc * ux)
-        dvy += _WX[j] * (py - pc * uy)
-        xp = x
-    return alpha * dvx, alpha * dvy
 
 
 @njit(cache=True)
@@ -293,24 +257,8 @@ def strip_forces(px, py, pz, rx, ry, rz, vx, vy, vz, wx, wy, wz, omega_r, P, WT,
         cx = sb[D_X]
         cy = sb[D_Y]
         cz = sb[D_Z]
-        t1x, t1y, t1z, t2x, t2y, t2z = contact_frame(nx, ny, nz)
-        ax = cx - px
-        ay = cy - py
-        az = cz - pz
-        vwx = vx + wy * az - wz * ay
-        vwy = vy + wz * ax - wx * az
-        vwz = vz + wx * ay - wy * ax
-        if rail:
-            vrx, vrz = 0.0, 0.0
-            om = 0.0
-        else:
-            vrx = omega_r * (cz - zc)
-            vrz = -omega_r * (cx - xc)
-            om = omega_r
-        relx = vwx - vrx
-        rely = vwy
-        relz = vwz - vrz
-        ddelta = -(relx * nx + rely * ny + relz * nz)
+        (t1x, t1y, t1z, t2x, t2y, t2z, ax, ay, az, vrx, vrz, om, relx, rely, relz,
+         ddelta) = point_slip(cx, cy, cz, nx, ny, nz, px, py, pz, vx, vy, vz, wx, wy, wz, omega_r, rail, xc, zc)
         cd = damp * sqB * ds / (math.pi * math.sqrt(delta))
         if delta < DAMPING_RAMP:
             xr = delta / DAMPING_RAMP
@@ -350,7 +298,7 @@ def strip_forces(px, py, pz, rx, ry, rz, vx, vy, vz, wx, wy, wz, omega_r, P, WT,
             # scheme, .fastsim.fastsim_forces_grid); L3 = kappa3 FASTSIM's, kappa3 = 32 w / (9 pi b):
             # the strips of an isolated contact then sum to Kalker's G (ab)^1.5 C23 phi
             L3 = KAPPA3 * math.sqrt(delta / B) / b * math.pi * a * a / (4.0 * G * kf * math.sqrt(a * b) * C23)
-            dfx, dfy = _spin_march(rx_, ry_, c, phm / L3, a, g0)
+            dfx, dfy = spin_march(rx_, ry_, c, phm, L3, a, g0, _CJ, _SJ, _WX)
             fx += dfx
             fy += dfy
         if rdir < 0.0:
@@ -358,17 +306,15 @@ def strip_forces(px, py, pz, rx, ry, rz, vx, vy, vz, wx, wy, wz, omega_r, P, WT,
         n *= lam
         T1 = -fx * ds * lam
         T2 = -fy * ds * lam
-        Fx = n * nx + T1 * t1x + T2 * t2x
-        Fy = n * ny + T1 * t1y + T2 * t2y
-        Fz = n * nz + T1 * t1z + T2 * t2z
+        Fx, Fy, Fz, mx, my, mz, tr = point_load(n, T1, T2, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, ax, ay, az,
+                                                cx, cz, rail, xc, zc)
         FX += Fx
         FY += Fy
         FZ += Fz
-        MX += ay * Fz - az * Fy
-        MY += az * Fx - ax * Fz
-        MZ += ax * Fy - ay * Fx
-        if not rail:
-            TR -= (cz - zc) * Fx - (cx - xc) * Fz
+        MX += mx
+        MY += my
+        MZ += mz
+        TR -= tr
         # diagnostics sums of the strip's group
         gi = 1 if abs(sb[D_CONTACT_ANGLE]) > FLANK_ANGLE else 0
         S = sums[gi]

@@ -59,6 +59,47 @@ def contact_frame(nx, ny, nz):
     return t1x, t1y, t1z, t2x, t2y, t2z
 
 
+@njit(cache=True, inline="always")
+def point_slip(cx, cy, cz, nx, ny, nz, px, py, pz, vx, vy, vz, wx, wy, wz, omega_r, rail, xc, zc):
+    """The kinematics of the contact point (cx, cy, cz) with normal n on the wheelset at (px, py, pz)
+    moving at (vx, vy, vz), turning at (wx, wy, wz) (global), on a roller (axis at xc, zc) turning
+    at omega_r, or a rail: the contact frame (t1, t2), the lever arm from the wheelset centre
+    (ax, ay, az), the roller material's velocity (vrx, vrz), its angular speed om, the slip velocity
+    rel = v_w - v_r and the normal approach rate ddelta = -rel . n."""
+    t1x, t1y, t1z, t2x, t2y, t2z = contact_frame(nx, ny, nz)
+    ax = cx - px
+    ay = cy - py
+    az = cz - pz
+    vwx = vx + wy * az - wz * ay
+    vwy = vy + wz * ax - wx * az
+    vwz = vz + wx * ay - wy * ax
+    if rail:
+        vrx, vrz = 0.0, 0.0
+        om = 0.0
+    else:
+        vrx = omega_r * (cz - zc)
+        vrz = -omega_r * (cx - xc)
+        om = omega_r
+    relx = vwx - vrx
+    rely = vwy
+    relz = vwz - vrz
+    ddelta = -(relx * nx + rely * ny + relz * nz)
+    return t1x, t1y, t1z, t2x, t2y, t2z, ax, ay, az, vrx, vrz, om, relx, rely, relz, ddelta
+
+
+@njit(cache=True, inline="always")
+def point_load(N, T1, T2, nx, ny, nz, t1x, t1y, t1z, t2x, t2y, t2z, ax, ay, az, cx, cz, rail, xc, zc):
+    """The force (Fx, Fy, Fz) on the wheel of a contact point (normal force N along n, tangential
+    T1, T2 along t1, t2), its moment about the wheelset centre (lever arm ax, ay, az) and the
+    moment tr of the opposite force on the roller about +y, with the sign the kernels subtract
+    (0 on a rail)."""
+    Fx = N * nx + T1 * t1x + T2 * t2x
+    Fy = N * ny + T1 * t1y + T2 * t2y
+    Fz = N * nz + T1 * t1z + T2 * t2z
+    tr = 0.0 if rail else (cz - zc) * Fx - (cx - xc) * Fz
+    return Fx, Fy, Fz, ay * Fz - az * Fy, az * Fx - ax * Fz, ax * Fy - ay * Fx, tr
+
+
 @njit(cache=True)
 def rolling_speed(vx, vz, vrx, vrz, t1x, t1z, P):
     """Rolling speed V (m/s) of the creepage denominators: the wheelset centre's speed relative to
