@@ -38,6 +38,10 @@ The element also gives Exudyn its Jacobian (``[solver] jacobian = "element"``: c
 differences in numba, :func:`rig3d_jacobian`, 0.2 ms instead of 133 Python calls of the element),
 which the run loop refreshes after steps that needed a second Newton iteration
 (``jacobian_refresh_steps``, cdso_twin.solver.run_sampled): most steps then converge in one.
+Who integrates the model (``[solver] integrator``): by default the same generalized-alpha method
+and Newton rules in numba, one call per HIL period (:mod:`cdso_twin.integrator3d`, 1.7x faster on
+the nominal test), or Exudyn's implicit solver (``"exudyn"``), which calls the element's functions
+through Python; the connectors and Exudyn's own Jacobian need the latter.
 
 Every dimension of the locomotive comes from its parameter sets (:class:`~cdso_twin.vehicle.VehicleParams`
 and :class:`~cdso_twin.vehicle3d.Vehicle3DParams`, docs/vehicle_3d.md): a second locomotive is a new
@@ -414,8 +418,8 @@ def _jac_step(qk, vk, ratio):
 
 
 @njit(cache=True)
-def _jac_columns(q, qt, fq, fv, f0, qp, qtp, col_ptr, col_idx, pattern, J, part, ref, P8, WTL, RTL, WTR, RTR,
-                 KT, sup, T_motor, C_s, veh, gf, diag, res, C_applied, cache, cache0, spr, grav, Rb, F_spr):
+def _jac_columns(q, qt, fq, fv, tangent, f0, qp, qtp, col_ptr, col_idx, pattern, J, part, ref, P8, WTL, RTL, WTR,
+                 RTR, KT, sup, T_motor, C_s, veh, gf, diag, res, C_applied, cache, cache0, spr, grav, Rb, F_spr):
     """Add to J the columns of one part of the element's forces (part 0: the contacts and the
     rollers, :func:`_contact_forces`; part 1: the suspension, brakes, bump-stops and anti-roll
     bars) by coloured forward differences against that part's forces f0 at (q, qt)."""
@@ -428,7 +432,12 @@ def _jac_columns(q, qt, fq, fv, f0, qp, qtp, col_ptr, col_idx, pattern, J, part,
             k = col_idx[m]
             if fq != 0.0:
                 d = _jac_step(q[k], qt[k], ratio)
-                qp[k] += d
+                if tangent.shape[0] > 0 and k < NTH and k % 6 >= 3:     # along tangent[b] e_j
+                    o, j = k - k % 6 + 3, k % 6 - 3
+                    for i in range(3):
+                        qp[o + i] += d * tangent[k // 6, 3 * i + j]
+                else:
+                    qp[k] += d
                 qtp[k] += d * ratio
             else:
                 qtp[k] += JAC_EPS * max(JAC_MIN_COORD, abs(qt[k]))
@@ -452,15 +461,19 @@ def _jac_columns(q, qt, fq, fv, f0, qp, qtp, col_ptr, col_idx, pattern, J, part,
 
 
 @njit(cache=True)
-def rig3d_jacobian(q, qt, fq, fv, ref, P8, WTL, RTL, WTR, RTR, KT, sup, T_motor, C_s, veh, gf, diag, res,
+def rig3d_jacobian(q, qt, fq, fv, tangent, ref, P8, WTL, RTL, WTR, RTR, KT, sup, T_motor, C_s, veh, gf, diag, res,
                    C_applied, cache, spr, grav, Rb, F_spr, cols_c, pattern_c, cols_r, pattern_r, J, f0, qp, qtp,
                    cache0):
     """The rig element's Jacobian as Exudyn's jacobianUserFunction wants it,
     J = -(fq dF/dq + fv dF/dq_t) (F the generalized forces of :func:`rig3d_forces`, a right-hand
     side), by forward differences along the direction (fq, fv): a column k is
-    -(F(q + d e_k, q_t + d fv / fq e_k) - F) fq / d (d from :func:`_jac_step`). The rotation
-    coordinates are perturbed additively, as Exudyn's own numerical differentiation does: that is
-    the Jacobian its Newton wants (with it, a full Newton step reduces the residual 1e5-fold).
+    -(F(q + d e_k, q_t + d fv / fq e_k) - F) fq / d (d from :func:`_jac_step`). With ``tangent`` of
+    no rows the rotation coordinates are perturbed additively, as Exudyn's own numerical
+    differentiation does: that is the Jacobian its Newton wants (with it, a full Newton step
+    reduces the residual 1e5-fold). With ``tangent`` (N_BODIES, 9) the position part of the
+    rotation column j of body b is perturbed along tangent[b] e_j (a 3 x 3 matrix row by row): the
+    derivative along a body's rotation increment (cdso_twin.integrator3d); its velocity part stays
+    along e_j.
 
     Coloured, in two parts: the columns of one colour touch disjoint rows of a part's pattern
     (True where row r depends on column k), so one evaluation of the part gives them all. The
@@ -486,8 +499,9 @@ def rig3d_jacobian(q, qt, fq, fv, ref, P8, WTL, RTL, WTR, RTR, KT, sup, T_motor,
             _coupling_forces(q, qt, C_s, veh, gf, C_applied)
             cols, pattern = cols_r, pattern_r
         f0[:] = gf
-        _jac_columns(q, qt, fq, fv, f0, qp, qtp, cols[0], cols[1], pattern, J, part, ref, P8, WTL, RTL, WTR, RTR,
-                     KT, sup, T_motor, C_s, veh, gf, diag, res, C_applied, cache, cache0, spr, grav, Rb, F_spr)
+        _jac_columns(q, qt, fq, fv, tangent, f0, qp, qtp, cols[0], cols[1], pattern, J, part, ref, P8, WTL, RTL,
+                     WTR, RTR, KT, sup, T_motor, C_s, veh, gf, diag, res, C_applied, cache, cache0, spr, grav, Rb,
+                     F_spr)
     cache[:, :] = cache0
     return J
 
@@ -1127,6 +1141,7 @@ class Rig3DPlant:
         args = (self._ref, self._P8, *self._tables, self._sup, self.T_motor, self.C_s, self._veh,
                 self._gf, self._diag_uf, self._res_uf, self._Capp_uf, self._cache, self._spr, self._grav,
                 self._Rb, self._F_spr_uf, self._q_uf, self._qt_uf)
+        self._element_args = args
         self._n_calls = [0]
         kernel = FastCall(rig3d_forces)          # its compiled entry point: 0.6 us a call less
         asarray = np.asarray
@@ -1140,15 +1155,7 @@ class Rig3DPlant:
         jac_uf: Any = 0                  # 0: Exudyn's numerical differentiation of the element
         self._n_jac = [0]
         if self.solver.jacobian_of("3d") == "element":
-            self._pattern = jacobian_pattern(self._spr)
-            pat_c, pat_r = jacobian_pattern(self._spr, 0), jacobian_pattern(self._spr, 1)
-            self._cols = (colour_columns(pat_c), colour_columns(pat_r))
-            jargs = (self._ref, self._P8, *self._tables, self._sup, self.T_motor, self.C_s, self._veh,
-                     np.zeros(NCOORD), np.zeros((N_ROLLERS, DIAG_SIZE)), np.zeros((N_ROLLERS, NRES)),
-                     np.zeros(N_WHEELSETS), self._cache, self._spr, self._grav, np.zeros((N_BODIES, 9)),
-                     np.zeros((len(self._spr), 3)), self._cols[0], pat_c, self._cols[1], pat_r,
-                     np.zeros((NCOORD, NCOORD)), np.zeros(NCOORD), np.zeros(NCOORD), np.zeros(NCOORD),
-                     self._cache.copy())
+            jargs = (np.zeros((0, 9)), *self.jacobian_args())
             jac = rig3d_jacobian
             njac = self._n_jac
 
@@ -1172,6 +1179,20 @@ class Rig3DPlant:
         self._idx = np.array(idx)
         self._beta = 1.0 - math.exp(-2.0 * math.pi * r.drive_bandwidth_hz * self.dt)
 
+    def jacobian_args(self) -> tuple:
+        """The arguments of :func:`rig3d_jacobian` after (q, q_t, fq, fv, tangent): the element's
+        data and work buffers of its own (not the measured outputs), the column colouring of the
+        two parts (sets ``_pattern`` and ``_cols``)."""
+        self._pattern = jacobian_pattern(self._spr)
+        pat_c, pat_r = jacobian_pattern(self._spr, 0), jacobian_pattern(self._spr, 1)
+        self._cols = (colour_columns(pat_c), colour_columns(pat_r))
+        return (self._ref, self._P8, *self._tables, self._sup, self.T_motor, self.C_s, self._veh,
+                np.zeros(NCOORD), np.zeros((N_ROLLERS, DIAG_SIZE)), np.zeros((N_ROLLERS, NRES)),
+                np.zeros(N_WHEELSETS), self._cache, self._spr, self._grav, np.zeros((N_BODIES, 9)),
+                np.zeros((len(self._spr), 3)), self._cols[0], pat_c, self._cols[1], pat_r,
+                np.zeros((NCOORD, NCOORD)), np.zeros(NCOORD), np.zeros(NCOORD), np.zeros(NCOORD),
+                self._cache.copy())
+
     def _outputs(self) -> None:
         """The plant's output arrays at their static values (W on every wheel, speeds v0) and the
         work buffers of :meth:`measure`, :meth:`supervise` and :meth:`record`."""
@@ -1181,6 +1202,8 @@ class Rig3DPlant:
         self.N_lc[:] = self.W_wheel
         self._gf_m = np.zeros(NCOORD)
         self._calls_measured = -1
+        self._ga: Any = None                      # the numba integrator's state, once it has run
+        self._ga_live = False                     # True while it runs
         #: static wheel load (N), the reference of the wheel-unloading monitor
         self.static_wheel_load = self.W_wheel
         self._y_ws = np.zeros(N_WHEELSETS)
@@ -1218,10 +1241,14 @@ class Rig3DPlant:
         the Newton tolerance, 25 us more per call)."""
         copy = not (exact or self._n_calls[0] == self._calls_measured)
         if not copy:
-            sd = self.mbs.systemData
-            cfg = self._exu.ConfigurationType.Current
-            self._q[:] = np.asarray(sd.GetODE2Coordinates(cfg))[self._idx]
-            self._qt[:] = np.asarray(sd.GetODE2Coordinates_t(cfg))[self._idx]
+            if self._ga_live:                    # the numba integrator's state (cdso_twin.integrator3d)
+                self._q[:] = self._ga.q0
+                self._qt[:] = self._ga.v0
+            else:
+                sd = self.mbs.systemData
+                cfg = self._exu.ConfigurationType.Current
+                self._q[:] = np.asarray(sd.GetODE2Coordinates(cfg))[self._idx]
+                self._qt[:] = np.asarray(sd.GetODE2Coordinates_t(cfg))[self._idx]
             rig3d_forces(self._q, self._qt, self._ref, self._P8, *self._tables, self._sup, self.T_motor,
                          self.C_s, self._veh, self._gf_m, self.diag, self.res, self.C_applied, self._cache,
                          self._spr, self._grav, self._Rb, self.F_spr, self._q, self._qt)
@@ -1254,9 +1281,89 @@ class Rig3DPlant:
         self.measure(exact=True)
 
     def run(self, tick, t_end: float) -> None:
-        """Integrate to t_end (s), calling ``tick(t)`` at every HIL sample (False stops); see
-        :func:`cdso_twin.solver.run_sampled`."""
-        run_sampled(self.mbs, self.solver, "3d", self.dt, t_end, tick)
+        """Integrate to t_end (s) from Exudyn's initial configuration, calling ``tick(t)`` at every
+        HIL sample (False stops): by Exudyn's solver (:func:`cdso_twin.solver.run_sampled`) or, with
+        ``[solver] integrator = "numba"``, by :mod:`cdso_twin.integrator3d`, which leaves the state
+        reached in Exudyn's current configuration as Exudyn's solver does."""
+        if self.solver.integrator_of("3d") == "numba":
+            self._run_numba(tick, t_end)
+        else:
+            run_sampled(self.mbs, self.solver, "3d", self.dt, t_end, tick)
+
+    def _integrator(self):
+        """The numba integrator's state (:class:`cdso_twin.integrator3d.GAState`), built once."""
+        if self._ga is None:
+            from . import integrator3d as ga
+            s = self.solver
+            am, af, beta, gamma = ga.generalized_alpha_parameters(s.spectral_radius)
+            if s.solver == "TrapezoidalIndex2":     # Newmark's trapezoidal rule, as Exudyn's
+                am, af, beta, gamma = 0.0, 0.0, 0.25, 0.5
+            rel, ab, con = s.newton("3d")
+            par = np.zeros(ga.N_PAR)
+            par[[ga.P_H, ga.P_AM, ga.P_AF, ga.P_BETA, ga.P_GAMMA, ga.P_REL, ga.P_ABS, ga.P_CONTR]] = \
+                (self.dt / s.steps_per_tick, am, af, beta, gamma, rel, ab, con)
+            par[ga.P_FULL] = 0.0 if s.modified_newton else 1.0
+            cnt = np.zeros(ga.N_CNT, dtype=np.int64)
+            cnt[ga.C_REFRESH] = s.refresh_steps_of("3d") if s.modified_newton else 0
+            z = lambda: np.zeros(NCOORD)
+            self._ga = ga.GAState(z(), z(), z(), z(), z(), z(), z(), z(), np.zeros((N_BODIES, 3)),
+                                  ga.plant_masses(self.mbs, self._idx), np.zeros((NCOORD, NCOORD)),
+                                  np.zeros((NCOORD, NCOORD)), z(), z(), np.zeros((N_BODIES, 9)), par, cnt,
+                                  self._element_args, self.jacobian_args())
+            self._ga_steps = FastCall(ga.steps)
+        return self._ga
+
+    def _run_numba(self, tick, t_end: float) -> None:
+        """:meth:`run` by the numba integrator: a tick, then the solver steps of one HIL period in
+        one call (:func:`cdso_twin.integrator3d.steps`), the same sampling as run_sampled."""
+        from .integrator3d import MAX_ITERATIONS, start
+        st = self._integrator()
+        sd = self.mbs.systemData
+        cfg = self._exu.ConfigurationType
+        st.q0[:] = np.asarray(sd.GetODE2Coordinates(cfg.Initial))[self._idx]
+        st.v0[:] = np.asarray(sd.GetODE2Coordinates_t(cfg.Initial))[self._idx]
+        n_tick = self.solver.steps_per_tick
+        h = self.dt / n_tick
+        n_steps = max(1, int(round(t_end / h)))
+        if not start(st):
+            raise RuntimeError("numba integrator: the initial accelerations are not finite at t = 0.0000 s")
+        calls, run_steps = self._n_calls, self._ga_steps
+        calls[0] += 1                            # start() evaluated the element at the initial state
+        self._ga_live = True
+        k = 0
+        try:
+            while k < n_steps and tick(k * h):
+                n = min(n_tick, n_steps - k)
+                try:
+                    done = run_steps(st, n)
+                except np.linalg.LinAlgError:
+                    raise RuntimeError(f"numba integrator failed between t = {k * h:.4f} and "
+                                       f"{(k + n) * h:.4f} s (the Newton iteration matrix is singular)") from None
+                calls[0] += 1
+                if done < n:
+                    raise RuntimeError(f"numba integrator failed at t = {(k + done) * h:.4f} s (Newton did not "
+                                       f"converge in {MAX_ITERATIONS} iterations)")
+                k += n
+        finally:
+            self._ga_live = False
+            q, qt = self._ga_global()
+            sd.SetODE2Coordinates(q.tolist(), cfg.Current)
+            sd.SetODE2Coordinates_t(qt.tolist(), cfg.Current)
+
+    def _ga_global(self) -> tuple[np.ndarray, np.ndarray]:
+        """The numba integrator's coordinates and velocities in Exudyn's global ODE2 order."""
+        q = np.zeros(NCOORD)
+        qt = np.zeros(NCOORD)
+        q[self._idx], qt[self._idx] = self._ga.q0, self._ga.v0
+        return q, qt
+
+    def ode2_coordinates(self) -> tuple[np.ndarray, np.ndarray]:
+        """The system's ODE2 coordinates and velocities now (Exudyn's order and convention: the
+        displacements from the reference configuration), during a run of either integrator."""
+        if self._ga_live:
+            return self._ga_global()
+        sd, cur = self.mbs.systemData, self._exu.ConfigurationType.Current
+        return np.asarray(sd.GetODE2Coordinates(cur)), np.asarray(sd.GetODE2Coordinates_t(cur))
 
     def supervise(self, work: np.ndarray, lim: np.ndarray, consts: np.ndarray, dt: float) -> int:
         """One tick of the rig safety supervisor (cdso_twin.safety) on the current outputs."""

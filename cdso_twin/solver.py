@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .params import Validated, param
-from .plant import PLANT_REDUCED, REGISTRY
+from .params import ParameterError, Validated, param
+from .plant import PLANT_3D, PLANT_REDUCED, REGISTRY
 
 #: default Newton settings per plant (relative tolerance, absolute tolerance, modified-Newton
 #: contractivity): each plant's ``newton`` in the registry (cdso_twin.plant.REGISTRY, where their
@@ -13,6 +13,11 @@ from .plant import PLANT_REDUCED, REGISTRY
 PLANT_NEWTON = {name: entry.newton for name, entry in REGISTRY.items()}
 #: default rig-element Jacobian and refresh per plant (jacobian, jacobian_refresh_steps)
 PLANT_JACOBIAN = {name: entry.jacobian for name, entry in REGISTRY.items()}
+#: the 3D plant's jacobian_refresh_steps under the numba integrator: there a Jacobian (0.25 ms)
+#: costs as much as 25 residuals, twice its share under Exudyn's solver, and refreshing after 8
+#: instead of 4 slow steps makes the nominal test's steps 13-17 % cheaper (2.2 residuals a step
+#: either way; bench/bench_3d.py, docs/benchmarks.md "The 3D plant")
+NUMBA_REFRESH_STEPS = 8
 
 
 @dataclass(frozen=True)
@@ -42,6 +47,13 @@ class SolverSettings(Validated):
         doc="3D plant: the suspension, the axial links and gravity computed inside the numba rig element "
             "(element: 1.4 us a residual) or as 26 Exudyn connectors and body loads (connectors: 16 us); "
             "the same forces")
+    integrator: str | None = param(
+        None, choices=("exudyn", "numba"), plants=("3d",),
+        doc="3D plant: who integrates the Exudyn model: Exudyn's implicit solver (exudyn: it calls the rig "
+            "element's user functions through Python at every Newton iteration and the HIL hook at every step) "
+            "or the same generalized-alpha method and Newton rules in numba, one call per HIL period (numba: "
+            "cdso_twin.integrator3d, 1.7x faster on the nominal test; needs suspension = \"element\" and the "
+            "element's Jacobian); unset: numba where it can run, else exudyn")
     jacobian: str | None = param(
         None, choices=("element", "exudyn"),
         doc="the rig element's Jacobian: its own (element; 3D plant: coloured finite differences in numba, "
@@ -56,14 +68,38 @@ class SolverSettings(Validated):
             "by less than modified_newton_contractivity (Exudyn's rule); unset: the plant's default (3D 4, "
             "reduced 0)")
 
+    def _check(self, source: str, prefix: str) -> None:
+        p = f"{prefix}." if prefix else ""
+        if self.integrator == "numba":
+            if self.suspension != "element":
+                raise ParameterError(source, p + "integrator",
+                                     "\"numba\" integrates the rig element's forces only: it needs "
+                                     "suspension = \"element\", got \"connectors\"")
+            if self.jacobian == "exudyn":
+                raise ParameterError(source, p + "integrator",
+                                     "\"numba\" uses the rig element's own Jacobian: it needs jacobian = \"element\" "
+                                     "or unset, got \"exudyn\"")
+
+    def integrator_of(self, plant: str) -> str:
+        """Who integrates ``plant``: the integrator set, else numba on the 3D plant where it can run
+        (the suspension in the element, the element's Jacobian), else Exudyn."""
+        if self.integrator is not None:
+            return self.integrator
+        if plant == PLANT_3D and self.suspension == "element" and self.jacobian_of(plant) == "element":
+            return "numba"
+        return "exudyn"
+
     def jacobian_of(self, plant: str) -> str:
         """The rig element's Jacobian on ``plant``: the one set, else the plant's default."""
         return self.jacobian if self.jacobian is not None else PLANT_JACOBIAN[plant][0]
 
     def refresh_steps_of(self, plant: str) -> int:
-        """jacobian_refresh_steps on ``plant``: the value set, else the plant's default."""
+        """jacobian_refresh_steps on ``plant``: the value set, else the plant's default
+        (:data:`NUMBA_REFRESH_STEPS` under the numba integrator)."""
         n = self.jacobian_refresh_steps
-        return n if n is not None else PLANT_JACOBIAN[plant][1]
+        if n is not None:
+            return n
+        return NUMBA_REFRESH_STEPS if self.integrator_of(plant) == "numba" else PLANT_JACOBIAN[plant][1]
 
     def newton(self, plant: str) -> tuple[float, float, float]:
         """(relative tolerance, absolute tolerance, contractivity): those set, else the plant's."""

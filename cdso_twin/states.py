@@ -2,8 +2,9 @@
 
 The 3D plant's full Exudyn state is recorded at ``output.state_rate_hz`` (default 50 Hz; 0 = off)
 into the ``/states`` group of the run file: the time, every ODE2 coordinate and every ODE2
-velocity of the plant's system (``mbs.systemData.GetODE2Coordinates`` and
-``GetODE2Coordinates_t``, configuration Current). Decisions and their reasons:
+velocity of the plant's system (:meth:`cdso_twin.rig3d.Rig3DPlant.ode2_coordinates`: Exudyn's
+``GetODE2Coordinates`` and ``GetODE2Coordinates_t``, configuration Current, or the same vectors
+from the numba integrator while it runs). Decisions and their reasons:
 
 - **Coordinates and velocities.** The coordinates pose the bodies; the velocities are needed so
   that re-evaluating the rig element at a recorded state (``plant.measure(exact=True)`` after
@@ -122,10 +123,8 @@ class StateRecorder:
         if not self.every:
             self.sample = self._off                            # type: ignore[method-assign]
             return
-        import exudyn as exu
-        self._sd = plant.mbs.systemData
-        self._cfg = exu.ConfigurationType.Current
-        self._nq = len(self._sd.GetODE2Coordinates(self._cfg))
+        self._now = plant.ode2_coordinates     # either integrator's state (Rig3DPlant.ode2_coordinates)
+        self._nq = len(self._now()[0])
 
     @staticmethod
     def _off(k: int, t: float) -> None:
@@ -141,10 +140,8 @@ class StateRecorder:
             self._qt.append(np.zeros((CHUNK_ROWS, self._nq)))
             self._row = 0
         r = self._row
-        sd, cfg = self._sd, self._cfg
         self._t[-1][r] = t
-        self._q[-1][r] = sd.GetODE2Coordinates(cfg)
-        self._qt[-1][r] = sd.GetODE2Coordinates_t(cfg)
+        self._q[-1][r], self._qt[-1][r] = self._now()
         self._row = r + 1
         self.n += 1
 

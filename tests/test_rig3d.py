@@ -230,6 +230,20 @@ def test_nominal_braking_in_3d(nominal_3d):
     assert m["max_abs_e_c_after_transient"] == pytest.approx(1871.0, rel=0.10)
 
 
+def test_3d_nominal_under_exudyns_solver(nominal_3d):
+    """The nominal test under Exudyn's solver and under the numba integrator (the default, issue 11)
+    of the same model: within the spread that round-off alone gives (297.1-297.9 m, 5 % / 10 % on
+    the error maxima). Measured: 297.68 m, 0.0929 rad/s, 1969 N m under Exudyn's solver; 297.40 m,
+    0.0924 rad/s, 1907 N m under the numba integrator."""
+    ex = HILLoop(load_scenario(NOMINAL, ["solver.integrator=exudyn"]), plant="3d").run(progress=False)
+    a, b = nominal_3d.summary, ex.summary
+    assert ex.status == "completed" and ex.validity == "valid", ex.error
+    for m in (a, b):
+        assert 297.0 < m["stopping_distance_m"] < 298.0
+    assert a["max_abs_e_omega_after_transient"] == pytest.approx(b["max_abs_e_omega_after_transient"], rel=0.05)
+    assert a["max_abs_e_c_after_transient"] == pytest.approx(b["max_abs_e_c_after_transient"], rel=0.10)
+
+
 def test_3d_and_reduced_agree_on_stopping_distance(nominal_3d, nominal_reduced):
     a = nominal_3d.summary["stopping_distance_m"]
     b = nominal_reduced.summary["stopping_distance_m"]

@@ -46,14 +46,22 @@ def connectors():
 
 @pytest.fixture(scope="module")
 def element():
-    return _run()
+    """The element's suspension and Jacobian under Exudyn's solver (the levers of this file; the
+    numba integrator, which uses them too, is tests/test_integrator3d.py's)."""
+    return _run("solver.integrator=exudyn")
 
 
 def test_the_default_is_the_element_with_its_jacobian():
     s = SolverSettings()
     assert s.suspension == "element"
-    assert (s.jacobian_of("3d"), s.refresh_steps_of("3d")) == ("element", 4)
-    assert (s.jacobian_of("reduced"), s.refresh_steps_of("reduced")) == ("exudyn", 0)
+    assert (s.integrator_of("3d"), s.jacobian_of("3d"), s.refresh_steps_of("3d")) == ("numba", "element", 8)
+    assert (s.integrator_of("reduced"), s.jacobian_of("reduced"), s.refresh_steps_of("reduced")) == \
+        ("exudyn", "exudyn", 0)
+    # Exudyn's solver on the 3D plant keeps its refresh rule; the connectors or Exudyn's Jacobian
+    # need Exudyn's solver, which an unset integrator then is
+    assert SolverSettings(integrator="exudyn").refresh_steps_of("3d") == 4
+    assert SolverSettings(suspension="connectors").integrator_of("3d") == "exudyn"
+    assert SolverSettings(jacobian="exudyn").integrator_of("3d") == "exudyn"
 
 
 def test_spring_table_lists_the_26_connectors(connectors, element):
@@ -153,8 +161,8 @@ def test_jacobian_refresh_makes_one_newton_iteration_a_step(element, n):
     """With the numba Jacobian refreshed after n steps that needed a second iteration, most steps
     converge in one: fewer element evaluations a step (residual, update, residual) than with
     Exudyn's contractivity rule alone (counts, not timings: deterministic)."""
-    pl_old, res = _run("solver.jacobian_refresh_steps=0")
-    pl_new = element[0] if n == 4 else _run(f"solver.jacobian_refresh_steps={n}")[0]
+    pl_old, res = _run("solver.jacobian_refresh_steps=0", "solver.integrator=exudyn")
+    pl_new = element[0] if n == 4 else _run(f"solver.jacobian_refresh_steps={n}", "solver.integrator=exudyn")[0]
     steps = (0.3 + res.scenario.spec.test.settle_s) / pl_new.dt       # the settling and the test
     new = pl_new._n_calls[0] / steps
     old = pl_old._n_calls[0] / steps
@@ -171,8 +179,9 @@ def test_jacobian_exudyn_option_has_no_user_jacobian():
 
 def test_measure_samples_the_state_of_the_last_evaluation():
     """measure() takes the state from the rig element's last evaluation, Newton's at the converged
-    state of the step: bit for bit Exudyn's coordinates and velocities after the step."""
-    sc = load_scenario(NOMINAL, ["test.max_time_s=0.1", "test.settle_s=0.05"])
+    state of the step: bit for bit Exudyn's coordinates and velocities after the step (Exudyn's
+    solver; the numba integrator's: tests/test_integrator3d.py)."""
+    sc = load_scenario(NOMINAL, ["test.max_time_s=0.1", "test.settle_s=0.05", "solver.integrator=exudyn"])
     loop = HILLoop(sc, plant="3d")
     pl = loop.plant
     worst = [0.0]

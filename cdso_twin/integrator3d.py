@@ -1,0 +1,458 @@
+"""The 3D plant's time integration in numba (``[solver] integrator = "numba"``, issue 11).
+
+Exudyn builds the 3D plant (:class:`cdso_twin.rig3d.Rig3DPlant`): its bodies, their masses and
+inertias, the rig element with its user functions. With ``integrator = "exudyn"`` Exudyn's implicit
+solver integrates it, calling the rig element's numba force and Jacobian functions through Python
+at every Newton iteration, and the HIL hook through its pre-step function at every step. With
+``integrator = "numba"`` the same equations are integrated by the generalized-alpha method below,
+in one numba call per HIL period: no Python crossing per residual and no per-step overhead of a
+general multibody solver. Measured on the nominal test (docs/benchmarks.md, "The 3D plant").
+
+The equations are the ones Exudyn assembles for this model (the masses and inertias are read from
+its items, :func:`plant_masses`): every coordinate belongs to the rig element, whose forces F(q, v)
+(:func:`cdso_twin.rig3d.rig3d_forces`) carry the contacts, the suspension, gravity, the drives and
+brakes; the bodies are rigid bodies on Lie-group rotation-vector nodes (centre of mass at the node,
+principal axes along the body frame) and the rollers 1D masses::
+
+    m x''                 = F_x              (positions, roller coordinates)
+    J w' + w x (J w)      = F_w              (body-frame angular velocity w, body-frame torques F_w)
+
+The method (Arnold and Brüls 2007, Algorithm 1, as Exudyn's ``GeneralizedAlpha``; its parameters
+alpha_m, alpha_f, beta, gamma from the spectral radius as Exudyn computes them) solves at each step
+for the accelerations at its end; the algorithmic accelerations a* carry the alpha weighting. The
+rotations are updated on the rotation group (Brüls and Cardona 2010): a body's increment over the
+step, Delta = h w_n + h^2 (1/2 - beta) a*_n + h^2 beta a*_n+1 (body frame), composes its rotation,
+R_n+1 = R_n exp(Delta); its rotation vector is taken back with |nu| <= pi. Exudyn's default is the
+sigma-modified variant of this update (Holzinger, Arnold, Gerstmayr); both are second-order
+accurate and they agree within the time-step error (tests/test_integrator3d.py).
+
+Newton's method is Exudyn's modified Newton with its rules (relative and absolute tolerance on the
+residual's L2 norm, against the residual after the predictor; a fresh Jacobian when an iteration
+from the third on contracts the error by less than the contractivity, a restart from the predictor
+when it grows, full Newton after repeated failures, at most 25 iterations), plus the project's rule
+(``jacobian_refresh_steps``: a fresh Jacobian once that many steps needed a second iteration). The
+iteration matrix is (Exudyn's scaling by beta h^2)
+
+    S = beta h^2 (beta' M + gamma' G - dF/dDelta - gamma' dF/dv),
+    beta' = (1 - alpha_m) / (h^2 beta (1 - alpha_f)),   gamma' = gamma / (h beta),
+
+with G = d(w x J w)/dw and the rig element's Jacobian (:func:`cdso_twin.rig3d.rig3d_jacobian`)
+taken along the increments: a rotation column is the derivative along T(nu)^-1 T(Delta) e_j, the
+rotation vector's change for a unit change of the increment (T the tangent operator of the
+rotation vector, w = T(nu) nu'). It is inverted (LAPACK, 65 us for the 66 coordinates) and the
+inverse reused while Newton converges: a Newton iteration's solve is then one matrix-vector
+product (0.9 us, against 2.8 us for the triangular solves of an LU).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, types
+from numba.experimental import structref
+
+from .rig3d import N_BODIES, NCOORD, NTH, rig3d_forces, rig3d_jacobian
+
+#: Exudyn's Newton limits (exu.SimulationSettings().timeIntegration.newton: maxIterations,
+#: maxModifiedNewtonIterations, maxModifiedNewtonRestartIterations)
+MAX_ITERATIONS, MAX_MODIFIED_ITERATIONS, MAX_RESTART_ITERATIONS = 25, 8, 7
+
+# ---- the parameters and counters of GAState (par, cnt) ----------------------------------------------
+#: step size, alpha_m, alpha_f, beta, gamma, Newton's relative and absolute tolerance and
+#: contractivity, full Newton (1: a Jacobian at every iteration, ``modified_newton = false``)
+P_H, P_AM, P_AF, P_BETA, P_GAMMA, P_REL, P_ABS, P_CONTR, P_FULL = range(9)
+N_PAR = 9
+#: counters: steps, residual evaluations, Jacobians, Newton iterations (all since the state was
+#: built), the steps with a second iteration since the last refresh, the refresh rule's n, a
+#: Jacobian wanted at the next iteration, the iterations of the last step
+C_STEPS, C_RESIDUALS, C_JACOBIANS, C_ITERATIONS, C_SLOW, C_REFRESH, C_WANT_JAC, C_LAST_ITS = range(8)
+N_CNT = 8
+
+
+# ---- rotations ----------------------------------------------------------------------------------------
+@njit(cache=True)
+def _quat(rx, ry, rz):
+    """The unit quaternion (w, x, y, z) of the rotation vector r."""
+    th = math.sqrt(rx * rx + ry * ry + rz * rz)
+    if th < 1e-8:
+        s = 0.5 - th * th / 48.0
+    else:
+        s = math.sin(0.5 * th) / th
+    return math.cos(0.5 * th), s * rx, s * ry, s * rz
+
+
+@njit(cache=True)
+def compose_rotation_vectors(a, d, out):
+    """out = log(exp(a) exp(d)): the rotation vector of R(a) R(d) (d in the frame of R(a), the
+    right composition of a Lie-group node's increment), with |out| <= pi."""
+    aw, ax, ay, az = _quat(a[0], a[1], a[2])
+    dw, dx, dy, dz = _quat(d[0], d[1], d[2])
+    w = aw * dw - ax * dx - ay * dy - az * dz
+    x = aw * dx + ax * dw + ay * dz - az * dy
+    y = aw * dy - ax * dz + ay * dw + az * dx
+    z = aw * dz + ax * dy - ay * dx + az * dw
+    if w < 0.0:                               # the same rotation, the angle in [0, pi]
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    if s < 1e-12:
+        f = 2.0 / w
+    else:
+        f = 2.0 * math.atan2(s, w) / s
+    out[0], out[1], out[2] = f * x, f * y, f * z
+
+
+@njit(cache=True)
+def tangent_operator(r, T):
+    """T (3, 3) of the rotation vector r: the body-frame angular velocity w = T(r) r' of R = exp(r),
+    T = I - (1 - cos t) / t^2 [r] + (t - sin t) / t^3 [r]^2, t = |r|."""
+    t2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+    if t2 < 1e-10:
+        c1, c2 = 0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0
+    else:
+        t = math.sqrt(t2)
+        c1, c2 = (1.0 - math.cos(t)) / t2, (t - math.sin(t)) / (t2 * t)
+    K = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+    K2 = K @ K
+    for i in range(3):
+        for j in range(3):
+            T[i, j] = (1.0 if i == j else 0.0) - c1 * K[i, j] + c2 * K2[i, j]
+
+
+# ---- the integrator's state ---------------------------------------------------------------------------
+@structref.register
+class GAStateType(types.StructRef):
+    """The numba type of :class:`GAState`."""
+
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class GAState(structref.StructRefProxy):
+    """The integrator's arrays (:data:`GA_FIELDS`): q, v, a, aalg (NCOORD,) the state being solved
+    for, q0 ... aalg0 its start of step, dlt (N_BODIES, 3) the rotation increments, mass (NCOORD,)
+    the masses and principal inertias, S (NCOORD, NCOORD) the iteration matrix and Sinv its inverse, r, dx
+    work vectors, tang (N_BODIES, 9) the rotation columns' directions, par (N_PAR,) and cnt (N_CNT,),
+    eargs and jargs the arguments of the rig element's force and Jacobian functions after their
+    (q, q_t) resp. (q, q_t, fq, fv, tangent). The field types follow the arrays given (numba
+    compiles the constructor once per process, about 0.5 s)."""
+
+    def __new__(cls, *fields):
+        return structref.StructRefProxy.__new__(cls, *fields)
+
+    @property
+    def q0(self) -> np.ndarray:
+        """The coordinates at the start of the next step (the state reached), the element's order."""
+        return _get_q0(self)
+
+    @property
+    def v0(self) -> np.ndarray:
+        """The velocities at the start of the next step."""
+        return _get_v0(self)
+
+    @property
+    def cnt(self) -> np.ndarray:
+        """The counters (C_STEPS ...)."""
+        return _get_cnt(self)
+
+
+@njit(cache=True)
+def _get_q0(st):
+    return st.q0
+
+
+@njit(cache=True)
+def _get_v0(st):
+    return st.v0
+
+
+@njit(cache=True)
+def _get_cnt(st):
+    return st.cnt
+
+
+#: the fields of GAState, in the constructor's order
+GA_FIELDS = ("q", "v", "a", "aalg", "q0", "v0", "a0", "aalg0", "dlt", "mass", "S", "Sinv", "r", "dx", "tang",
+             "par", "cnt", "eargs", "jargs")
+structref.define_proxy(GAState, GAStateType, list(GA_FIELDS))
+
+
+# ---- one step -----------------------------------------------------------------------------------------
+@njit(cache=True)
+def _positions(st):
+    """The rotation coordinates of q from the start of the step and the increments dlt."""
+    ref = st.eargs[0]
+    nu0 = np.empty(3)
+    nu = np.empty(3)
+    for b in range(N_BODIES):
+        o = 6 * b + 3
+        for i in range(3):
+            nu0[i] = st.q0[o + i] + ref[o + i]
+        compose_rotation_vectors(nu0, st.dlt[b], nu)
+        for i in range(3):
+            st.q[o + i] = nu[i] - ref[o + i]
+
+
+@njit(cache=True)
+def residual(st):
+    """r = M a + w x (J w) - F(q, v); returns its L2 norm (Exudyn's Newton error, unscaled)."""
+    F = rig3d_forces(st.q, st.v, *st.eargs)
+    st.cnt[C_RESIDUALS] += 1
+    m, a, v, r = st.mass, st.a, st.v, st.r
+    for k in range(NCOORD):
+        r[k] = m[k] * a[k] - F[k]
+    for b in range(N_BODIES):                 # the gyroscopic term w x (J w), J = diag(m[o:o+3])
+        o = 6 * b + 3
+        wx, wy, wz = v[o], v[o + 1], v[o + 2]
+        hx, hy, hz = m[o] * wx, m[o + 1] * wy, m[o + 2] * wz
+        r[o] += wy * hz - wz * hy
+        r[o + 1] += wz * hx - wx * hz
+        r[o + 2] += wx * hy - wy * hx
+    s = 0.0
+    for k in range(NCOORD):
+        s += r[k] * r[k]
+    return math.sqrt(s)
+
+
+@njit(cache=True)
+def iteration_matrix(st):
+    """The iteration matrix S (module docstring) at the current state and its inverse Sinv;
+    returns False if S is not finite (np.linalg.inv raises LinAlgError if it is singular)."""
+    h, beta, gamma = st.par[P_H], st.par[P_BETA], st.par[P_GAMMA]
+    am, af = st.par[P_AM], st.par[P_AF]
+    bp = (1.0 - am) / (h * h * beta * (1.0 - af))
+    gp = gamma / (h * beta)
+    ref = st.eargs[0]
+    T = np.empty((3, 3))
+    Td = np.empty((3, 3))
+    nu = np.empty(3)
+    for b in range(N_BODIES):                 # rotation columns along T(nu)^-1 T(Delta) e_j
+        o = 6 * b + 3
+        for i in range(3):
+            nu[i] = st.q[o + i] + ref[o + i]
+        tangent_operator(nu, T)
+        tangent_operator(st.dlt[b], Td)
+        B = np.linalg.solve(T, Td)
+        for i in range(3):
+            for j in range(3):
+                st.tang[b, 3 * i + j] = B[i, j]
+    J = rig3d_jacobian(st.q, st.v, 1.0, gp, st.tang, *st.jargs)
+    st.cnt[C_JACOBIANS] += 1
+    S, m, v = st.S, st.mass, st.v
+    sc = beta * h * h
+    for i in range(NCOORD):
+        for j in range(NCOORD):
+            S[i, j] = sc * J[i, j]
+        S[i, i] += sc * bp * m[i]
+    for b in range(N_BODIES):                 # gamma' d(w x J w)/dw = gamma' ([w] J - [J w])
+        o = 6 * b + 3
+        w = v[o:o + 3]
+        Jd = m[o:o + 3]
+        hx, hy, hz = Jd[0] * w[0], Jd[1] * w[1], Jd[2] * w[2]
+        G = np.array([[0.0, -w[2] * Jd[1] + hz, w[1] * Jd[2] - hy],
+                      [w[2] * Jd[0] - hz, 0.0, -w[0] * Jd[2] + hx],
+                      [-w[1] * Jd[0] + hy, w[0] * Jd[1] - hx, 0.0]])
+        for i in range(3):
+            for j in range(3):
+                S[o + i, o + j] += sc * gp * G[i, j]
+    for i in range(NCOORD):
+        for j in range(NCOORD):
+            if not math.isfinite(S[i, j]):
+                return False
+    st.Sinv[:, :] = np.linalg.inv(S)          # LAPACK; a solve is then one product (0.9 us)
+    return True
+
+
+@njit(cache=True)
+def _is_rotation(k):
+    return k < NTH and k % 6 >= 3
+
+
+@njit(cache=True)
+def _predict(st):
+    """Exudyn's predictor (ComputeNewtonUpdate, initial): q, v from the start of the step with the
+    new algorithmic acceleration a* = (alpha_f a_n - alpha_m a*_n) / (1 - alpha_m), a = 0."""
+    h, beta, gamma = st.par[P_H], st.par[P_BETA], st.par[P_GAMMA]
+    am, af = st.par[P_AM], st.par[P_AF]
+    for k in range(NCOORD):
+        st.aalg[k] = (af * st.a0[k] - am * st.aalg0[k]) / (1.0 - am)
+        dq = h * st.v0[k] + h * h * (0.5 - beta) * st.aalg0[k] + h * h * beta * st.aalg[k]
+        st.v[k] = st.v0[k] + h * (1.0 - gamma) * st.aalg0[k] + h * gamma * st.aalg[k]
+        st.a[k] = 0.0
+        if _is_rotation(k):
+            st.dlt[k // 6, k % 6 - 3] = dq
+        else:
+            st.q[k] = st.q0[k] + dq
+    _positions(st)
+
+
+@njit(cache=True)
+def step(st):
+    """One time step from (q0, v0, a0, aalg0); on convergence the end of the step becomes the new
+    start. Returns the Newton iterations (> 0), or -1 if Newton did not converge."""
+    h, beta, gamma = st.par[P_H], st.par[P_BETA], st.par[P_GAMMA]
+    am, af = st.par[P_AM], st.par[P_AF]
+    rel, absol, contr = st.par[P_REL], st.par[P_ABS], st.par[P_CONTR]
+    bp = (1.0 - am) / (h * h * beta * (1.0 - af))
+    gp = gamma / (h * beta)
+    sc = beta * h * h
+    cnt = st.cnt
+    # the project's rule: a fresh Jacobian once C_REFRESH steps have needed a second iteration
+    if cnt[C_REFRESH] > 0 and cnt[C_LAST_ITS] > 1:
+        cnt[C_SLOW] += 1
+        if cnt[C_SLOW] >= cnt[C_REFRESH]:
+            cnt[C_WANT_JAC] = 1
+            cnt[C_SLOW] = 0
+    _predict(st)
+    res0 = residual(st)
+    if res0 <= absol:
+        res0 = 2.0 * absol
+    res = last = res0
+    full = st.par[P_FULL] != 0.0
+    restarted = False
+    its = 0
+    converged = False
+    while its < MAX_ITERATIONS:
+        its += 1
+        cnt[C_ITERATIONS] += 1
+        if cnt[C_WANT_JAC] or full:
+            if not iteration_matrix(st):
+                return -1
+            cnt[C_WANT_JAC] = 0
+        for k in range(NCOORD):
+            st.r[k] *= sc
+        st.dx[:] = st.Sinv @ st.r
+        for k in range(NCOORD):
+            d = st.dx[k]
+            if _is_rotation(k):
+                st.dlt[k // 6, k % 6 - 3] -= d
+            else:
+                st.q[k] -= d
+            st.v[k] -= gp * d
+            st.a[k] -= bp * d
+        _positions(st)
+        res = residual(st)
+        if its <= 1 and res > res0:          # Exudyn's adaptInitialResidual
+            res0 = last = res
+        if res / res0 <= rel or res <= absol:
+            converged = True
+            break
+        if not math.isfinite(res):
+            if full:
+                return -1
+            diverged = True
+        else:
+            diverged = False
+        if not full and its > MAX_MODIFIED_ITERATIONS:
+            cnt[C_WANT_JAC] = 1
+        switch = False
+        if not full and its > MAX_MODIFIED_ITERATIONS + MAX_RESTART_ITERATIONS:
+            full = True
+            switch = True
+        c = res / last
+        last = res
+        if not full and (diverged or switch or (c > contr and its > 2)):
+            cnt[C_WANT_JAC] = 1
+            if restarted:
+                full = True
+            if diverged or c > 2.0 or full:
+                restarted = True
+                cnt[C_WANT_JAC] = 1
+                res = last = res0
+                _predict(st)
+                residual(st)
+    cnt[C_LAST_ITS] = its
+    if not converged:
+        return -1
+    for k in range(NCOORD):
+        st.aalg[k] += (1.0 - af) / (1.0 - am) * st.a[k]
+        st.q0[k] = st.q[k]
+        st.v0[k] = st.v[k]
+        st.a0[k] = st.a[k]
+        st.aalg0[k] = st.aalg[k]
+    cnt[C_STEPS] += 1
+    return its
+
+
+@njit(cache=True)
+def steps(st, n):
+    """n time steps (one HIL period); returns the number made before a failure (n if none)."""
+    for i in range(n):
+        if step(st) < 0:
+            return i
+    return n
+
+
+@njit(cache=True)
+def start(st):
+    """Start a run from (q0, v0): the initial accelerations a0 = M^-1 (F - w x J w) (Exudyn's
+    computeInitialAccelerations, here with a diagonal mass matrix) and a*_0 = a0; the first step
+    computes a Jacobian. Returns False if the accelerations are not finite."""
+    for k in range(NCOORD):
+        st.q[k] = st.q0[k]
+        st.v[k] = st.v0[k]
+        st.a[k] = 0.0
+    residual(st)                             # r = -(F - w x J w) at a = 0
+    ok = True
+    for k in range(NCOORD):
+        st.a0[k] = -st.r[k] / st.mass[k]
+        st.aalg0[k] = st.a0[k]
+        st.a[k] = st.a0[k]
+        if not math.isfinite(st.a0[k]):
+            ok = False
+    st.cnt[C_WANT_JAC] = 1
+    st.cnt[C_SLOW] = 0
+    st.cnt[C_LAST_ITS] = 0
+    return ok
+
+
+def generalized_alpha_parameters(spectral_radius: float) -> tuple[float, float, float, float]:
+    """(alpha_m, alpha_f, beta, gamma) of the spectral radius at infinity, as Exudyn computes them
+    (CSolverImplicitSecondOrder: alpha_m = (2 rho - 1) / (rho + 1), alpha_f = rho / (rho + 1),
+    gamma = 1/2 + alpha_f - alpha_m, beta = (gamma + 1/2)^2 / 4)."""
+    rho = spectral_radius
+    am = (2.0 * rho - 1.0) / (rho + 1.0)
+    af = rho / (rho + 1.0)
+    gamma = 0.5 + af - am
+    return am, af, 0.25 * (gamma + 0.5) ** 2, gamma
+
+
+def plant_masses(mbs, idx: np.ndarray) -> np.ndarray:
+    """The diagonal mass matrix (NCOORD,) in the rig element's coordinate order (``idx``: the
+    element's coordinates' global ODE2 indices) from the Exudyn system's items: ObjectRigidBody
+    (mass on the position coordinates, principal inertias on the rotation coordinates),
+    ObjectMass1D, ObjectRotationalMass1D. Raises ValueError for an item this integrator does not
+    model (a connector, a load, a body whose centre of mass is off its node or whose inertia tensor
+    is not diagonal in the body frame): those need Exudyn's solver (``integrator = "exudyn"``)."""
+    n = mbs.systemData.ODE2Size()
+    if n != NCOORD or len(idx) != NCOORD:
+        raise ValueError(f"the numba integrator needs the {NCOORD} coordinates of the rig element, the model has {n}")
+    if mbs.systemData.NumberOfLoads():
+        raise ValueError("the numba integrator does not model Exudyn loads (gravity belongs in the rig element)")
+    M = np.zeros(n)
+    for i in range(mbs.systemData.NumberOfObjects()):
+        ob = mbs.GetObject(i)
+        kind = ob["objectType"]
+        if kind in ("Ground", "GenericODE2"):
+            if kind == "GenericODE2" and np.any(np.asarray(ob["massMatrix"].GetPythonObject()) != 0.0):
+                raise ValueError(f"object {i}: the numba integrator needs a user-function element without mass")
+            continue
+        i0 = mbs.GetNodeODE2Index(ob["nodeNumber"])
+        if kind == "RigidBody":
+            J = np.asarray(ob["inertia"], dtype=float)
+            if np.any(np.asarray(ob["centerOfMass"]) != 0.0) or np.any(J[3:] != 0.0):
+                raise ValueError(f"object {i}: the numba integrator needs the centre of mass at the node and "
+                                 f"principal axes along the body frame")
+            M[i0:i0 + 3] += ob["mass"]
+            M[i0 + 3:i0 + 6] += J[:3]
+        elif kind == "Mass1D":
+            M[i0] += ob["mass"]
+        elif kind == "RotationalMass1D":
+            M[i0] += ob["inertia"]
+        else:
+            raise ValueError(f"object {i} ({kind}): the numba integrator does not model it; "
+                             f"use solver.integrator = \"exudyn\"")
+    mass = M[idx]
+    if np.any(mass <= 0.0):
+        raise ValueError("the numba integrator needs a positive mass or inertia on every coordinate")
+    return np.ascontiguousarray(mass)
