@@ -107,7 +107,7 @@ def _numba_split(pl, res):
     excluded: its share of the steps), each timed in numba at the run's last state."""
     from numba import njit
 
-    from cdso_twin.integrator3d import C_JACOBIANS, C_RESIDUALS, C_STEPS, iteration_matrix, residual
+    from cdso_twin.integrator import C_JACOBIANS, C_RESIDUALS, C_STEPS, iteration_matrix, residual
 
     @njit
     def residuals(st, n):

@@ -39,7 +39,7 @@ differences in numba, :func:`rig3d_jacobian`, 0.2 ms instead of 133 Python calls
 which the run loop refreshes after steps that needed a second Newton iteration
 (``jacobian_refresh_steps``, cdso_twin.solver.run_sampled): most steps then converge in one.
 Who integrates the model (``[solver] integrator``): by default the same generalized-alpha method
-and Newton rules in numba, one call per HIL period (:mod:`cdso_twin.integrator3d`, 1.7x faster on
+and Newton rules in numba, one call per HIL period (:mod:`cdso_twin.integrator`, 1.7x faster on
 the nominal test), or Exudyn's implicit solver (``"exudyn"``), which calls the element's functions
 through Python; the connectors and Exudyn's own Jacobian need the latter.
 
@@ -472,7 +472,7 @@ def rig3d_jacobian(q, qt, fq, fv, tangent, ref, P8, WTL, RTL, WTR, RTR, KT, sup,
     differentiation does: that is the Jacobian its Newton wants (with it, a full Newton step
     reduces the residual 1e5-fold). With ``tangent`` (N_BODIES, 9) the position part of the
     rotation column j of body b is perturbed along tangent[b] e_j (a 3 x 3 matrix row by row): the
-    derivative along a body's rotation increment (cdso_twin.integrator3d); its velocity part stays
+    derivative along a body's rotation increment (cdso_twin.integrator); its velocity part stays
     along e_j.
 
     Coloured, in two parts: the columns of one colour touch disjoint rows of a part's pattern
@@ -1241,7 +1241,7 @@ class Rig3DPlant:
         the Newton tolerance, 25 us more per call)."""
         copy = not (exact or self._n_calls[0] == self._calls_measured)
         if not copy:
-            if self._ga_live:                    # the numba integrator's state (cdso_twin.integrator3d)
+            if self._ga_live:                    # the numba integrator's state (cdso_twin.integrator)
                 self._q[:] = self._ga.q0
                 self._qt[:] = self._ga.v0
             else:
@@ -1283,7 +1283,7 @@ class Rig3DPlant:
     def run(self, tick, t_end: float) -> None:
         """Integrate to t_end (s) from Exudyn's initial configuration, calling ``tick(t)`` at every
         HIL sample (False stops): by Exudyn's solver (:func:`cdso_twin.solver.run_sampled`) or, with
-        ``[solver] integrator = "numba"``, by :mod:`cdso_twin.integrator3d`, which leaves the state
+        ``[solver] integrator = "numba"``, by :mod:`cdso_twin.integrator`, which leaves the state
         reached in Exudyn's current configuration as Exudyn's solver does."""
         if self.solver.integrator_of("3d") == "numba":
             self._run_numba(tick, t_end)
@@ -1291,71 +1291,22 @@ class Rig3DPlant:
             run_sampled(self.mbs, self.solver, "3d", self.dt, t_end, tick)
 
     def _integrator(self):
-        """The numba integrator's state (:class:`cdso_twin.integrator3d.GAState`), built once."""
+        """The numba integrator's state (:class:`cdso_twin.integrator.GAState`), built once."""
         if self._ga is None:
-            from . import integrator3d as ga
-            s = self.solver
-            am, af, beta, gamma = ga.generalized_alpha_parameters(s.spectral_radius)
-            if s.solver == "TrapezoidalIndex2":     # Newmark's trapezoidal rule, as Exudyn's
-                am, af, beta, gamma = 0.0, 0.0, 0.25, 0.5
-            rel, ab, con = s.newton("3d")
-            par = np.zeros(ga.N_PAR)
-            par[[ga.P_H, ga.P_AM, ga.P_AF, ga.P_BETA, ga.P_GAMMA, ga.P_REL, ga.P_ABS, ga.P_CONTR]] = \
-                (self.dt / s.steps_per_tick, am, af, beta, gamma, rel, ab, con)
-            par[ga.P_FULL] = 0.0 if s.modified_newton else 1.0
-            cnt = np.zeros(ga.N_CNT, dtype=np.int64)
-            cnt[ga.C_REFRESH] = s.refresh_steps_of("3d") if s.modified_newton else 0
-            z = lambda: np.zeros(NCOORD)
-            self._ga = ga.GAState(z(), z(), z(), z(), z(), z(), z(), z(), np.zeros((N_BODIES, 3)),
-                                  ga.plant_masses(self.mbs, self._idx), np.zeros((NCOORD, NCOORD)),
-                                  np.zeros((NCOORD, NCOORD)), z(), z(), np.zeros((N_BODIES, 9)), par, cnt,
-                                  self._element_args, self.jacobian_args())
+            from . import integrator as ga
+            self._ga = ga.new_state(self, N_BODIES, self._ref, self._element_args, self.jacobian_args())
             self._ga_steps = FastCall(ga.steps)
         return self._ga
 
     def _run_numba(self, tick, t_end: float) -> None:
-        """:meth:`run` by the numba integrator: a tick, then the solver steps of one HIL period in
-        one call (:func:`cdso_twin.integrator3d.steps`), the same sampling as run_sampled."""
-        from .integrator3d import MAX_ITERATIONS, start
-        st = self._integrator()
-        sd = self.mbs.systemData
-        cfg = self._exu.ConfigurationType
-        st.q0[:] = np.asarray(sd.GetODE2Coordinates(cfg.Initial))[self._idx]
-        st.v0[:] = np.asarray(sd.GetODE2Coordinates_t(cfg.Initial))[self._idx]
-        n_tick = self.solver.steps_per_tick
-        h = self.dt / n_tick
-        n_steps = max(1, int(round(t_end / h)))
-        if not start(st):
-            raise RuntimeError("numba integrator: the initial accelerations are not finite at t = 0.0000 s")
-        calls, run_steps = self._n_calls, self._ga_steps
-        calls[0] += 1                            # start() evaluated the element at the initial state
-        self._ga_live = True
-        k = 0
-        try:
-            while k < n_steps and tick(k * h):
-                n = min(n_tick, n_steps - k)
-                try:
-                    done = run_steps(st, n)
-                except np.linalg.LinAlgError:
-                    raise RuntimeError(f"numba integrator failed between t = {k * h:.4f} and "
-                                       f"{(k + n) * h:.4f} s (the Newton iteration matrix is singular)") from None
-                calls[0] += 1
-                if done < n:
-                    raise RuntimeError(f"numba integrator failed at t = {(k + done) * h:.4f} s (Newton did not "
-                                       f"converge in {MAX_ITERATIONS} iterations)")
-                k += n
-        finally:
-            self._ga_live = False
-            q, qt = self._ga_global()
-            sd.SetODE2Coordinates(q.tolist(), cfg.Current)
-            sd.SetODE2Coordinates_t(qt.tolist(), cfg.Current)
+        """:meth:`run` by the numba integrator (:func:`cdso_twin.integrator.run`)."""
+        from .integrator import run
+        run(self, self._integrator(), self._ga_steps, tick, t_end)
 
     def _ga_global(self) -> tuple[np.ndarray, np.ndarray]:
         """The numba integrator's coordinates and velocities in Exudyn's global ODE2 order."""
-        q = np.zeros(NCOORD)
-        qt = np.zeros(NCOORD)
-        q[self._idx], qt[self._idx] = self._ga.q0, self._ga.v0
-        return q, qt
+        from .integrator import global_state
+        return global_state(self._ga, self._idx, NCOORD)
 
     def ode2_coordinates(self) -> tuple[np.ndarray, np.ndarray]:
         """The system's ODE2 coordinates and velocities now (Exudyn's order and convention: the

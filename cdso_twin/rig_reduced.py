@@ -91,17 +91,22 @@ def rig_forces(omega, r_w, r_r, N_wheel, mu, G, ab_ref, Q_ref, C11, k_A, k_S, tl
         out[w] += c
 
 
+#: the number of arguments of :func:`element_forces` after (q, q_t)
+ELEMENT_ARGS = 8
+
+
 @njit(cache=True)
-def _forces_uf(q, q_t, q_last, qt_last, c, T_motor, C_s, out, T_c, C_applied):
-    """:func:`rig_forces` as the solver calls it, keeping a copy of the state (q_last, qt_last):
-    the last evaluation is Newton's at the converged state of a step, which :meth:`ReducedRigPlant.measure`
-    samples. ``c`` holds rig_forces' 14 constants in its order (the law's code as a float), so
-    that a call unboxes 10 arguments, not 23."""
+def element_forces(q, q_t, q_last, qt_last, c, T_motor, C_s, out, T_c, C_applied):
+    """:func:`rig_forces` as the solvers call it (into ``out``, which it returns), keeping a copy
+    of the state (q_last, qt_last): the last evaluation is Newton's at the converged state of a
+    step, which :meth:`ReducedRigPlant.measure` samples. ``c`` holds rig_forces' 14 constants in
+    its order (the law's code as a float), so that a call unboxes 10 arguments, not 23."""
     for k in range(NCOORD):
         q_last[k] = q[k]
         qt_last[k] = q_t[k]
     rig_forces(q_t, c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], int(c[10]), c[11], c[12], c[13],
                T_motor, C_s, out, T_c, C_applied)
+    return out
 
 
 @njit(cache=True)
@@ -198,8 +203,8 @@ class ReducedRigPlant:
         self._consts = (r_w, r_r, self.N_wheel, rig.mu_rig, pt.G_Pa, pt.ab_ref_m2, pt.Q_ref_N, pt.C11,
                         pt.k_A, pt.k_S, TANGENTIAL_LAWS[pt.tangential_law], pt.kalker_factor,
                         rig.v_min_m_s, rig.brake_omega_eps_rad_s)
-        cvec = np.array(self._consts, dtype=float)        # the constants as one array (_forces_uf)
-        forces, asarray = FastCall(_forces_uf), np.asarray
+        cvec = np.array(self._consts, dtype=float)        # the constants as one array (element_forces)
+        forces, asarray = FastCall(element_forces), np.asarray
         consts, T_motor, C_s, out, T_c_uf, C_uf = (self._consts, self.T_motor, self.C_s, self._out,
                                                    self._T_c_uf, self._C_uf)
 
@@ -215,8 +220,10 @@ class ReducedRigPlant:
         self._force_uf = force_uf
         jac_uf: Any = 0                   # 0: Exudyn's numerical differentiation (25 calls of force_uf)
         self._n_jac = [0]
-        if solver.jacobian_of(PLANT_REDUCED) == "element":
-            J = np.zeros((NCOORD, NCOORD))
+        J = np.zeros((NCOORD, NCOORD))
+        self._element_args = (q_last, qt_last, cvec, T_motor, C_s, out, T_c_uf, C_uf)
+        self._jacobian_args = (*consts, T_motor, C_s, J)
+        if solver.jacobian_of(PLANT_REDUCED) == "element" and solver.integrator_of(PLANT_REDUCED) == "exudyn":
             njac = self._n_jac
 
             def jac_uf(mbs_, t, itemNumber, q, q_t, fODE2, fODE2_t):
@@ -230,6 +237,9 @@ class ReducedRigPlant:
                                         forceUserFunction=force_uf, jacobianUserFunction=jac_uf,
                                         visualization=VObjectGenericODE2(show=False)))
         mbs.Assemble()
+        self._idx = np.array([mbs.GetNodeODE2Index(n) for n in nodes])    # the element's coordinates
+        self._ga: Any = None                      # the numba integrator's state, once it has run
+        self._ga_live = False                     # True while it runs
         self._beta = drive_lag_factor(rig.drive_bandwidth_hz, dt)
         self.theta_r = np.zeros(N_ROLLERS)
         self.omega_r = np.full(N_ROLLERS, omega_r0)
@@ -263,10 +273,13 @@ class ReducedRigPlant:
                               self.omega_w, self.T_c, self.C_applied)
             return
         self._calls_measured = n
-        sd = self.mbs.systemData
-        cfg = self._exu.ConfigurationType.Current
-        self._q[:] = sd.GetODE2Coordinates(cfg)
-        self._w[:] = sd.GetODE2Coordinates_t(cfg)
+        if self._ga_live:                        # the numba integrator's state (cdso_twin.integrator)
+            self._q[self._idx], self._w[self._idx] = self._ga.q0, self._ga.v0
+        else:
+            sd = self.mbs.systemData
+            cfg = self._exu.ConfigurationType.Current
+            self._q[:] = sd.GetODE2Coordinates(cfg)
+            self._w[:] = sd.GetODE2Coordinates_t(cfg)
         self.theta_r[:] = self._q[NW:]
         self.omega_r[:] = self._w[NW:]
         self.omega_w[:] = self._w[:NW]
@@ -324,6 +337,14 @@ class ReducedRigPlant:
         """No signals beyond the HIL core's."""
 
     def run(self, tick, t_end: float) -> None:
-        """Integrate to t_end (s), calling ``tick(t)`` at every HIL sample (False stops); see
-        :func:`cdso_twin.solver.run_sampled`."""
-        run_sampled(self.mbs, self.solver, PLANT_REDUCED, self.dt, t_end, tick)
+        """Integrate to t_end (s), calling ``tick(t)`` at every HIL sample (False stops): by Exudyn's
+        solver (:func:`cdso_twin.solver.run_sampled`, the default) or, with ``[solver] integrator =
+        "numba"``, by :func:`cdso_twin.integrator.run` with the analytic Jacobian."""
+        if self.solver.integrator_of(PLANT_REDUCED) == "numba":
+            from . import integrator as ga
+            if self._ga is None:
+                self._ga = ga.new_state(self, 0, np.zeros(NCOORD), self._element_args, self._jacobian_args)
+                self._ga_steps = FastCall(ga.steps)
+            ga.run(self, self._ga, self._ga_steps, tick, t_end)
+        else:
+            run_sampled(self.mbs, self.solver, PLANT_REDUCED, self.dt, t_end, tick)

@@ -13,11 +13,12 @@ from .plant import PLANT_3D, PLANT_REDUCED, REGISTRY
 PLANT_NEWTON = {name: entry.newton for name, entry in REGISTRY.items()}
 #: default rig-element Jacobian and refresh per plant (jacobian, jacobian_refresh_steps)
 PLANT_JACOBIAN = {name: entry.jacobian for name, entry in REGISTRY.items()}
-#: the 3D plant's jacobian_refresh_steps under the numba integrator: there a Jacobian (0.25 ms)
-#: costs as much as 25 residuals, twice its share under Exudyn's solver, and refreshing after 8
-#: instead of 4 slow steps makes the nominal test's steps 13-17 % cheaper (2.2 residuals a step
-#: either way; bench/bench_3d.py, docs/benchmarks.md "The 3D plant")
-NUMBA_REFRESH_STEPS = 8
+#: jacobian_refresh_steps under the numba integrator, per plant. 3D: a Jacobian (0.25 ms) costs as
+#: much as 25 residuals, twice its share under Exudyn's solver, and refreshing after 8 instead of 4
+#: slow steps makes the nominal test's steps 13-17 % cheaper (2.2 residuals a step either way;
+#: bench/bench_3d.py, docs/benchmarks.md "The 3D plant"). Reduced: its analytic Jacobian and the
+#: inverse cost about 3 residuals (bench/bench_nominal.py)
+NUMBA_REFRESH_STEPS = {PLANT_3D: 8, PLANT_REDUCED: 4}
 
 
 @dataclass(frozen=True)
@@ -48,12 +49,13 @@ class SolverSettings(Validated):
             "(element: 1.4 us a residual) or as 26 Exudyn connectors and body loads (connectors: 16 us); "
             "the same forces")
     integrator: str | None = param(
-        None, choices=("exudyn", "numba"), plants=("3d",),
-        doc="3D plant: who integrates the Exudyn model: Exudyn's implicit solver (exudyn: it calls the rig "
-            "element's user functions through Python at every Newton iteration and the HIL hook at every step) "
-            "or the same generalized-alpha method and Newton rules in numba, one call per HIL period (numba: "
-            "cdso_twin.integrator3d, 1.7x faster on the nominal test; needs suspension = \"element\" and the "
-            "element's Jacobian); unset: numba where it can run, else exudyn")
+        None, choices=("exudyn", "numba"),
+        doc="who integrates the plant's Exudyn model: Exudyn's implicit solver (exudyn: it calls the rig element's "
+            "user functions through Python at every Newton iteration and the HIL hook at every step) or the same "
+            "generalized-alpha method and Newton rules in numba, one call per HIL period (numba: "
+            "cdso_twin.integrator, with the element's Jacobian; on the 3D plant it needs suspension = \"element\"); "
+            "unset: numba on the 3D plant where it can run, exudyn on the reduced plant (the reference of the "
+            "paper's figures)")
     jacobian: str | None = param(
         None, choices=("element", "exudyn"),
         doc="the rig element's Jacobian: its own (element; 3D plant: coloured finite differences in numba, "
@@ -85,13 +87,17 @@ class SolverSettings(Validated):
         (the suspension in the element, the element's Jacobian), else Exudyn."""
         if self.integrator is not None:
             return self.integrator
-        if plant == PLANT_3D and self.suspension == "element" and self.jacobian_of(plant) == "element":
+        if plant == PLANT_3D and self.suspension == "element" and \
+                (self.jacobian or PLANT_JACOBIAN[plant][0]) == "element":
             return "numba"
         return "exudyn"
 
     def jacobian_of(self, plant: str) -> str:
-        """The rig element's Jacobian on ``plant``: the one set, else the plant's default."""
-        return self.jacobian if self.jacobian is not None else PLANT_JACOBIAN[plant][0]
+        """The rig element's Jacobian on ``plant``: the one set, else the element's under the numba
+        integrator, else the plant's default."""
+        if self.jacobian is not None:
+            return self.jacobian
+        return "element" if self.integrator == "numba" else PLANT_JACOBIAN[plant][0]
 
     def refresh_steps_of(self, plant: str) -> int:
         """jacobian_refresh_steps on ``plant``: the value set, else the plant's default
@@ -99,7 +105,9 @@ class SolverSettings(Validated):
         n = self.jacobian_refresh_steps
         if n is not None:
             return n
-        return NUMBA_REFRESH_STEPS if self.integrator_of(plant) == "numba" else PLANT_JACOBIAN[plant][1]
+        if self.integrator_of(plant) == "numba":
+            return NUMBA_REFRESH_STEPS[plant]
+        return PLANT_JACOBIAN[plant][1]
 
     def newton(self, plant: str) -> tuple[float, float, float]:
         """(relative tolerance, absolute tolerance, contractivity): those set, else the plant's."""

@@ -47,7 +47,7 @@ def connectors():
 @pytest.fixture(scope="module")
 def element():
     """The element's suspension and Jacobian under Exudyn's solver (the levers of this file; the
-    numba integrator, which uses them too, is tests/test_integrator3d.py's)."""
+    numba integrator, which uses them too, is tests/test_integrator.py's)."""
     return _run("solver.integrator=exudyn")
 
 
@@ -180,7 +180,7 @@ def test_jacobian_exudyn_option_has_no_user_jacobian():
 def test_measure_samples_the_state_of_the_last_evaluation():
     """measure() takes the state from the rig element's last evaluation, Newton's at the converged
     state of the step: bit for bit Exudyn's coordinates and velocities after the step (Exudyn's
-    solver; the numba integrator's: tests/test_integrator3d.py)."""
+    solver; the numba integrator's: tests/test_integrator.py)."""
     sc = load_scenario(NOMINAL, ["test.max_time_s=0.1", "test.settle_s=0.05", "solver.integrator=exudyn"])
     loop = HILLoop(sc, plant="3d")
     pl = loop.plant

@@ -1,18 +1,21 @@
-"""The 3D plant's time integration in numba (``[solver] integrator = "numba"``, issue 11).
+"""The plants' time integration in numba (``[solver] integrator = "numba"``, issue 11).
 
-Exudyn builds the 3D plant (:class:`cdso_twin.rig3d.Rig3DPlant`): its bodies, their masses and
-inertias, the rig element with its user functions. With ``integrator = "exudyn"`` Exudyn's implicit
-solver integrates it, calling the rig element's numba force and Jacobian functions through Python
-at every Newton iteration, and the HIL hook through its pre-step function at every step. With
-``integrator = "numba"`` the same equations are integrated by the generalized-alpha method below,
-in one numba call per HIL period: no Python crossing per residual and no per-step overhead of a
-general multibody solver. Measured on the nominal test (docs/benchmarks.md, "The 3D plant").
+Exudyn builds the plant (:class:`cdso_twin.rig3d.Rig3DPlant`,
+:class:`cdso_twin.rig_reduced.ReducedRigPlant`): its bodies, their masses and inertias, the rig
+element with its user functions. With ``integrator = "exudyn"`` Exudyn's implicit solver integrates
+it, calling the rig element's numba force and Jacobian functions through Python at every Newton
+iteration, and the HIL hook through its pre-step function at every step. With ``integrator =
+"numba"`` the same equations are integrated by the generalized-alpha method below, in one numba
+call per HIL period: no Python crossing per residual and no per-step overhead of a general
+multibody solver. Measured on the nominal test (docs/benchmarks.md, "The 3D plant"; the reduced
+plant's row there).
 
 The equations are the ones Exudyn assembles for this model (the masses and inertias are read from
 its items, :func:`plant_masses`): every coordinate belongs to the rig element, whose forces F(q, v)
-(:func:`cdso_twin.rig3d.rig3d_forces`) carry the contacts, the suspension, gravity, the drives and
-brakes; the bodies are rigid bodies on Lie-group rotation-vector nodes (centre of mass at the node,
-principal axes along the body frame) and the rollers 1D masses::
+(:func:`cdso_twin.rig3d.rig3d_forces`; on the reduced plant :func:`cdso_twin.rig_reduced.rig_forces`)
+carry the contacts, the suspension, gravity, the drives and brakes; the bodies are rigid bodies on
+Lie-group rotation-vector nodes (centre of mass at the node, principal axes along the body frame;
+the reduced plant has none) and the rollers and the reduced plant's wheelsets 1D masses::
 
     m x''                 = F_x              (positions, roller coordinates)
     J w' + w x (J w)      = F_w              (body-frame angular velocity w, body-frame torques F_w)
@@ -24,7 +27,7 @@ rotations are updated on the rotation group (Brüls and Cardona 2010): a body's 
 step, Delta = h w_n + h^2 (1/2 - beta) a*_n + h^2 beta a*_n+1 (body frame), composes its rotation,
 R_n+1 = R_n exp(Delta); its rotation vector is taken back with |nu| <= pi. Exudyn's default is the
 sigma-modified variant of this update (Holzinger, Arnold, Gerstmayr); both are second-order
-accurate and they agree within the time-step error (tests/test_integrator3d.py).
+accurate and they agree within the time-step error (tests/test_integrator.py).
 
 Newton's method is Exudyn's modified Newton with its rules (relative and absolute tolerance on the
 residual's L2 norm, against the residual after the predictor; a fresh Jacobian when an iteration
@@ -36,9 +39,10 @@ iteration matrix is (Exudyn's scaling by beta h^2)
     S = beta h^2 (beta' M + gamma' G - dF/dDelta - gamma' dF/dv),
     beta' = (1 - alpha_m) / (h^2 beta (1 - alpha_f)),   gamma' = gamma / (h beta),
 
-with G = d(w x J w)/dw and the rig element's Jacobian (:func:`cdso_twin.rig3d.rig3d_jacobian`)
-taken along the increments: a rotation column is the derivative along T(nu)^-1 T(Delta) e_j, the
-rotation vector's change for a unit change of the increment (T the tangent operator of the
+with G = d(w x J w)/dw and the rig element's Jacobian (:func:`cdso_twin.rig3d.rig3d_jacobian`;
+the reduced plant's analytic :func:`cdso_twin.rig_reduced.rig_jacobian`) taken along the
+increments: a rotation column is the derivative along T(nu)^-1 T(Delta) e_j, the rotation vector's
+change for a unit change of the increment (T the tangent operator of the
 rotation vector, w = T(nu) nu'). It is inverted (LAPACK, 65 us for the 66 coordinates) and the
 inverse reused while Newton converges: a Newton iteration's solve is then one matrix-vector
 product (0.9 us, against 2.8 us for the triangular solves of an LU).
@@ -51,8 +55,14 @@ import math
 import numpy as np
 from numba import njit, types
 from numba.experimental import structref
+from numba.extending import overload
 
-from .rig3d import N_BODIES, NCOORD, NTH, rig3d_forces, rig3d_jacobian
+from .rig3d import rig3d_forces, rig3d_jacobian
+from .rig_reduced import (
+    ELEMENT_ARGS as REDUCED_ELEMENT_ARGS,
+    element_forces as reduced_forces,
+    rig_jacobian as reduced_jacobian,
+)
 
 #: Exudyn's Newton limits (exu.SimulationSettings().timeIntegration.newton: maxIterations,
 #: maxModifiedNewtonIterations, maxModifiedNewtonRestartIterations)
@@ -129,12 +139,13 @@ class GAStateType(types.StructRef):
 
 
 class GAState(structref.StructRefProxy):
-    """The integrator's arrays (:data:`GA_FIELDS`): q, v, a, aalg (NCOORD,) the state being solved
-    for, q0 ... aalg0 its start of step, dlt (N_BODIES, 3) the rotation increments, mass (NCOORD,)
-    the masses and principal inertias, S (NCOORD, NCOORD) the iteration matrix and Sinv its inverse, r, dx
-    work vectors, tang (N_BODIES, 9) the rotation columns' directions, par (N_PAR,) and cnt (N_CNT,),
-    eargs and jargs the arguments of the rig element's force and Jacobian functions after their
-    (q, q_t) resp. (q, q_t, fq, fv, tangent). The field types follow the arrays given (numba
+    """The integrator's arrays (:data:`GA_FIELDS`): q, v, a, aalg (n,) the state being solved for
+    (the element's n coordinates, the first 6 nb those of nb rigid bodies), q0 ... aalg0 its start of
+    step, dlt (nb, 3) the rotation increments, ref (n,) the reference coordinates, mass (n,) the
+    masses and principal inertias, S (n, n) the iteration matrix and Sinv its inverse, r, dx work
+    vectors, tang (nb, 9) the rotation columns' directions, par (N_PAR,) and cnt (N_CNT,), eargs and
+    jargs the plant's arguments of its element's force and Jacobian functions
+    (:func:`element_forces`, :func:`element_jacobian`). The field types follow the arrays given (numba
     compiles the constructor once per process, about 0.5 s)."""
 
     def __new__(cls, *fields):
@@ -172,19 +183,53 @@ def _get_cnt(st):
 
 
 #: the fields of GAState, in the constructor's order
-GA_FIELDS = ("q", "v", "a", "aalg", "q0", "v0", "a0", "aalg0", "dlt", "mass", "S", "Sinv", "r", "dx", "tang",
-             "par", "cnt", "eargs", "jargs")
+GA_FIELDS = ("q", "v", "a", "aalg", "q0", "v0", "a0", "aalg0", "dlt", "ref", "mass", "S", "Sinv", "r", "dx",
+             "tang", "par", "cnt", "eargs", "jargs")
 structref.define_proxy(GAState, GAStateType, list(GA_FIELDS))
+
+
+# ---- the plants' rig elements -------------------------------------------------------------------------
+def element_forces(st):
+    """F(q, v), the generalized forces of the plant's rig element at (st.q, st.v) (the element's
+    own array). Chosen at compile time by the plant's argument tuple: the 3D plant's
+    (:func:`cdso_twin.rig3d.rig3d_forces`) or the reduced plant's
+    (:func:`cdso_twin.rig_reduced.element_forces`)."""
+    raise NotImplementedError("element_forces is compiled into the integrator's numba code")
+
+
+def element_jacobian(st, gp):
+    """-(dF/dDelta + gp dF/dv) of the plant's rig element at (st.q, st.v): the 3D plant's coloured
+    differences along the rotation increments (:func:`cdso_twin.rig3d.rig3d_jacobian` with
+    ``st.tang``) or the reduced plant's analytic Jacobian (its forces depend on v only)."""
+    raise NotImplementedError("element_jacobian is compiled into the integrator's numba code")
+
+
+def _is_reduced(st) -> bool:
+    return len(st.field_dict["eargs"]) == REDUCED_ELEMENT_ARGS
+
+
+@overload(element_forces)
+def _element_forces(st):
+    if _is_reduced(st):
+        return lambda st: reduced_forces(st.q, st.v, *st.eargs)
+    return lambda st: rig3d_forces(st.q, st.v, *st.eargs)
+
+
+@overload(element_jacobian)
+def _element_jacobian(st, gp):
+    if _is_reduced(st):
+        return lambda st, gp: reduced_jacobian(st.v, gp, *st.jargs)
+    return lambda st, gp: rig3d_jacobian(st.q, st.v, 1.0, gp, st.tang, *st.jargs)
 
 
 # ---- one step -----------------------------------------------------------------------------------------
 @njit(cache=True)
 def _positions(st):
     """The rotation coordinates of q from the start of the step and the increments dlt."""
-    ref = st.eargs[0]
+    ref = st.ref
     nu0 = np.empty(3)
     nu = np.empty(3)
-    for b in range(N_BODIES):
+    for b in range(st.dlt.shape[0]):
         o = 6 * b + 3
         for i in range(3):
             nu0[i] = st.q0[o + i] + ref[o + i]
@@ -196,12 +241,12 @@ def _positions(st):
 @njit(cache=True)
 def residual(st):
     """r = M a + w x (J w) - F(q, v); returns its L2 norm (Exudyn's Newton error, unscaled)."""
-    F = rig3d_forces(st.q, st.v, *st.eargs)
+    F = element_forces(st)
     st.cnt[C_RESIDUALS] += 1
     m, a, v, r = st.mass, st.a, st.v, st.r
-    for k in range(NCOORD):
+    for k in range(r.shape[0]):
         r[k] = m[k] * a[k] - F[k]
-    for b in range(N_BODIES):                 # the gyroscopic term w x (J w), J = diag(m[o:o+3])
+    for b in range(st.dlt.shape[0]):          # the gyroscopic term w x (J w), J = diag(m[o:o+3])
         o = 6 * b + 3
         wx, wy, wz = v[o], v[o + 1], v[o + 2]
         hx, hy, hz = m[o] * wx, m[o + 1] * wy, m[o + 2] * wz
@@ -209,7 +254,7 @@ def residual(st):
         r[o + 1] += wz * hx - wx * hz
         r[o + 2] += wx * hy - wy * hx
     s = 0.0
-    for k in range(NCOORD):
+    for k in range(r.shape[0]):
         s += r[k] * r[k]
     return math.sqrt(s)
 
@@ -222,11 +267,12 @@ def iteration_matrix(st):
     am, af = st.par[P_AM], st.par[P_AF]
     bp = (1.0 - am) / (h * h * beta * (1.0 - af))
     gp = gamma / (h * beta)
-    ref = st.eargs[0]
+    ref = st.ref
     T = np.empty((3, 3))
     Td = np.empty((3, 3))
     nu = np.empty(3)
-    for b in range(N_BODIES):                 # rotation columns along T(nu)^-1 T(Delta) e_j
+    nb, n = st.dlt.shape[0], st.q.shape[0]
+    for b in range(nb):                       # rotation columns along T(nu)^-1 T(Delta) e_j
         o = 6 * b + 3
         for i in range(3):
             nu[i] = st.q[o + i] + ref[o + i]
@@ -236,15 +282,15 @@ def iteration_matrix(st):
         for i in range(3):
             for j in range(3):
                 st.tang[b, 3 * i + j] = B[i, j]
-    J = rig3d_jacobian(st.q, st.v, 1.0, gp, st.tang, *st.jargs)
+    J = element_jacobian(st, gp)
     st.cnt[C_JACOBIANS] += 1
     S, m, v = st.S, st.mass, st.v
     sc = beta * h * h
-    for i in range(NCOORD):
-        for j in range(NCOORD):
+    for i in range(n):
+        for j in range(n):
             S[i, j] = sc * J[i, j]
         S[i, i] += sc * bp * m[i]
-    for b in range(N_BODIES):                 # gamma' d(w x J w)/dw = gamma' ([w] J - [J w])
+    for b in range(nb):                 # gamma' d(w x J w)/dw = gamma' ([w] J - [J w])
         o = 6 * b + 3
         w = v[o:o + 3]
         Jd = m[o:o + 3]
@@ -255,8 +301,8 @@ def iteration_matrix(st):
         for i in range(3):
             for j in range(3):
                 S[o + i, o + j] += sc * gp * G[i, j]
-    for i in range(NCOORD):
-        for j in range(NCOORD):
+    for i in range(n):
+        for j in range(n):
             if not math.isfinite(S[i, j]):
                 return False
     st.Sinv[:, :] = np.linalg.inv(S)          # LAPACK; a solve is then one product (0.9 us)
@@ -264,8 +310,9 @@ def iteration_matrix(st):
 
 
 @njit(cache=True)
-def _is_rotation(k):
-    return k < NTH and k % 6 >= 3
+def _is_rotation(k, nb):
+    """Whether coordinate k is a rotation coordinate (the first 6 nb are the bodies')."""
+    return k < 6 * nb and k % 6 >= 3
 
 
 @njit(cache=True)
@@ -274,12 +321,13 @@ def _predict(st):
     new algorithmic acceleration a* = (alpha_f a_n - alpha_m a*_n) / (1 - alpha_m), a = 0."""
     h, beta, gamma = st.par[P_H], st.par[P_BETA], st.par[P_GAMMA]
     am, af = st.par[P_AM], st.par[P_AF]
-    for k in range(NCOORD):
+    nb = st.dlt.shape[0]
+    for k in range(st.q.shape[0]):
         st.aalg[k] = (af * st.a0[k] - am * st.aalg0[k]) / (1.0 - am)
         dq = h * st.v0[k] + h * h * (0.5 - beta) * st.aalg0[k] + h * h * beta * st.aalg[k]
         st.v[k] = st.v0[k] + h * (1.0 - gamma) * st.aalg0[k] + h * gamma * st.aalg[k]
         st.a[k] = 0.0
-        if _is_rotation(k):
+        if _is_rotation(k, nb):
             st.dlt[k // 6, k % 6 - 3] = dq
         else:
             st.q[k] = st.q0[k] + dq
@@ -297,6 +345,7 @@ def step(st):
     gp = gamma / (h * beta)
     sc = beta * h * h
     cnt = st.cnt
+    n, nb = st.q.shape[0], st.dlt.shape[0]
     # the project's rule: a fresh Jacobian once C_REFRESH steps have needed a second iteration
     if cnt[C_REFRESH] > 0 and cnt[C_LAST_ITS] > 1:
         cnt[C_SLOW] += 1
@@ -319,12 +368,12 @@ def step(st):
             if not iteration_matrix(st):
                 return -1
             cnt[C_WANT_JAC] = 0
-        for k in range(NCOORD):
+        for k in range(n):
             st.r[k] *= sc
         st.dx[:] = st.Sinv @ st.r
-        for k in range(NCOORD):
+        for k in range(n):
             d = st.dx[k]
-            if _is_rotation(k):
+            if _is_rotation(k, nb):
                 st.dlt[k // 6, k % 6 - 3] -= d
             else:
                 st.q[k] -= d
@@ -364,7 +413,7 @@ def step(st):
     cnt[C_LAST_ITS] = its
     if not converged:
         return -1
-    for k in range(NCOORD):
+    for k in range(n):
         st.aalg[k] += (1.0 - af) / (1.0 - am) * st.a[k]
         st.q0[k] = st.q[k]
         st.v0[k] = st.v[k]
@@ -388,13 +437,14 @@ def start(st):
     """Start a run from (q0, v0): the initial accelerations a0 = M^-1 (F - w x J w) (Exudyn's
     computeInitialAccelerations, here with a diagonal mass matrix) and a*_0 = a0; the first step
     computes a Jacobian. Returns False if the accelerations are not finite."""
-    for k in range(NCOORD):
+    n = st.q.shape[0]
+    for k in range(n):
         st.q[k] = st.q0[k]
         st.v[k] = st.v0[k]
         st.a[k] = 0.0
     residual(st)                             # r = -(F - w x J w) at a = 0
     ok = True
-    for k in range(NCOORD):
+    for k in range(n):
         st.a0[k] = -st.r[k] / st.mass[k]
         st.aalg0[k] = st.a0[k]
         st.a[k] = st.a0[k]
@@ -418,15 +468,16 @@ def generalized_alpha_parameters(spectral_radius: float) -> tuple[float, float, 
 
 
 def plant_masses(mbs, idx: np.ndarray) -> np.ndarray:
-    """The diagonal mass matrix (NCOORD,) in the rig element's coordinate order (``idx``: the
+    """The diagonal mass matrix (n,) in the rig element's coordinate order (``idx``: the
     element's coordinates' global ODE2 indices) from the Exudyn system's items: ObjectRigidBody
     (mass on the position coordinates, principal inertias on the rotation coordinates),
     ObjectMass1D, ObjectRotationalMass1D. Raises ValueError for an item this integrator does not
     model (a connector, a load, a body whose centre of mass is off its node or whose inertia tensor
     is not diagonal in the body frame): those need Exudyn's solver (``integrator = "exudyn"``)."""
     n = mbs.systemData.ODE2Size()
-    if n != NCOORD or len(idx) != NCOORD:
-        raise ValueError(f"the numba integrator needs the {NCOORD} coordinates of the rig element, the model has {n}")
+    if len(idx) != n:
+        raise ValueError(f"the numba integrator needs every coordinate in the rig element: it has {len(idx)} "
+                         f"of the model's {n}")
     if mbs.systemData.NumberOfLoads():
         raise ValueError("the numba integrator does not model Exudyn loads (gravity belongs in the rig element)")
     M = np.zeros(n)
@@ -456,3 +507,75 @@ def plant_masses(mbs, idx: np.ndarray) -> np.ndarray:
     if np.any(mass <= 0.0):
         raise ValueError("the numba integrator needs a positive mass or inertia on every coordinate")
     return np.ascontiguousarray(mass)
+
+
+def new_state(plant, n_bodies: int, ref: np.ndarray, eargs: tuple, jargs: tuple) -> GAState:
+    """The integrator's state for ``plant`` (its ``mbs``, ``_idx``, ``solver``, ``dt`` and ``kind``):
+    n_bodies rigid bodies first in the element's coordinates, their reference ``ref``, and the
+    element's force and Jacobian arguments (:func:`element_forces`, :func:`element_jacobian`)."""
+    s = plant.solver
+    am, af, beta, gamma = generalized_alpha_parameters(s.spectral_radius)
+    if s.solver == "TrapezoidalIndex2":          # Newmark's trapezoidal rule, as Exudyn's
+        am, af, beta, gamma = 0.0, 0.0, 0.25, 0.5
+    rel, ab, con = s.newton(plant.kind)
+    par = np.zeros(N_PAR)
+    par[[P_H, P_AM, P_AF, P_BETA, P_GAMMA, P_REL, P_ABS, P_CONTR]] = \
+        (plant.dt / s.steps_per_tick, am, af, beta, gamma, rel, ab, con)
+    par[P_FULL] = 0.0 if s.modified_newton else 1.0
+    cnt = np.zeros(N_CNT, dtype=np.int64)
+    cnt[C_REFRESH] = s.refresh_steps_of(plant.kind) if s.modified_newton else 0
+    n = len(plant._idx)
+    z = lambda: np.zeros(n)
+    return GAState(z(), z(), z(), z(), z(), z(), z(), z(), np.zeros((n_bodies, 3)), np.ascontiguousarray(ref, float),
+                   plant_masses(plant.mbs, plant._idx), np.zeros((n, n)), np.zeros((n, n)), z(), z(),
+                   np.zeros((n_bodies, 9)), par, cnt, eargs, jargs)
+
+
+def global_state(st: GAState, idx: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The integrator's coordinates and velocities in Exudyn's global ODE2 order (n of them)."""
+    q = np.zeros(n)
+    qt = np.zeros(n)
+    q[idx], qt[idx] = st.q0, st.v0
+    return q, qt
+
+
+def run(plant, st: GAState, run_steps, tick, t_end: float) -> None:
+    """Integrate ``plant`` to t_end (s) from Exudyn's initial configuration (as Exudyn's solver
+    starts), calling ``tick(t)`` at every HIL sample (False stops) and then the solver steps of one
+    HIL period in one call (``run_steps``: :func:`steps` through its compiled entry point), the
+    sampling of :func:`cdso_twin.solver.run_sampled`. The plant's ``_ga_live`` is True meanwhile
+    (its sampling reads the integrator's state) and its ``_n_calls[0]`` grows with each call (an
+    evaluation of the element to sample from); the state reached is left in Exudyn's current
+    configuration. A step whose Newton fails raises RuntimeError saying when."""
+    sd = plant.mbs.systemData
+    cfg = plant._exu.ConfigurationType
+    idx = plant._idx
+    st.q0[:] = np.asarray(sd.GetODE2Coordinates(cfg.Initial))[idx]
+    st.v0[:] = np.asarray(sd.GetODE2Coordinates_t(cfg.Initial))[idx]
+    n_tick = plant.solver.steps_per_tick
+    h = plant.dt / n_tick
+    n_steps = max(1, int(round(t_end / h)))
+    if not start(st):
+        raise RuntimeError("numba integrator: the initial accelerations are not finite at t = 0.0000 s")
+    calls = plant._n_calls
+    calls[0] += 1                            # start() evaluated the element at the initial state
+    plant._ga_live = True
+    k = 0
+    try:
+        while k < n_steps and tick(k * h):
+            n = min(n_tick, n_steps - k)
+            try:
+                done = run_steps(st, n)
+            except np.linalg.LinAlgError:
+                raise RuntimeError(f"numba integrator failed between t = {k * h:.4f} and {(k + n) * h:.4f} s "
+                                   f"(the Newton iteration matrix is singular)") from None
+            calls[0] += 1
+            if done < n:
+                raise RuntimeError(f"numba integrator failed at t = {(k + done) * h:.4f} s (Newton did not "
+                                   f"converge in {MAX_ITERATIONS} iterations)")
+            k += n
+    finally:
+        plant._ga_live = False
+        q, qt = global_state(st, idx, sd.ODE2Size())
+        sd.SetODE2Coordinates(q.tolist(), cfg.Current)
+        sd.SetODE2Coordinates_t(qt.tolist(), cfg.Current)

@@ -1,4 +1,4 @@
-"""The 3D plant's numba integrator (cdso_twin.integrator3d, issue 11) against rotation algebra
+"""The 3D plant's numba integrator (cdso_twin.integrator, issue 11) against rotation algebra
 (scipy), against Exudyn's own solver of the same model, and on its Newton tolerance, step size and
 error paths."""
 
@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from cdso_twin import SCENARIOS_DIR
 from cdso_twin.hil import HILLoop
-from cdso_twin.integrator3d import (
+from cdso_twin.integrator import (
     C_JACOBIANS,
     C_RESIDUALS,
     C_STEPS,
@@ -182,3 +182,39 @@ def test_a_diverged_step_is_a_clear_failure():
     res = loop.run(progress=False)
     assert res.status == "failed"
     assert res.error.startswith("simulation diverged: numba integrator failed at t = 0.10"), res.error
+
+
+# ---- the reduced plant (an option there: Exudyn's solver stays its default) ----------------------------
+def test_the_reduced_plant_keeps_exudyns_solver_unless_asked():
+    s = SolverSettings()
+    assert s.integrator_of("reduced") == "exudyn" and s.jacobian_of("reduced") == "exudyn"
+    s = SolverSettings(integrator="numba")
+    assert s.integrator_of("reduced") == "numba" and s.jacobian_of("reduced") == "element"
+    assert s.refresh_steps_of("reduced") == 4
+
+
+@pytest.fixture(scope="module")
+def reduced_runs():
+    out = {}
+    for integ in ("exudyn", "numba"):
+        loop = HILLoop(load_scenario(NOMINAL, [f"solver.integrator={integ}"]), plant="reduced")
+        out[integ] = (loop, loop.run(progress=False))
+    return out
+
+
+def test_the_reduced_nominal_test_under_either_integrator(reduced_runs):
+    """The reduced plant's nominal test: the numba integrator (with the analytic Jacobian) against
+    Exudyn's solver (the reference of the paper's figures, 301.28 m): measured 301.32 m, max
+    e_omega 0.0746 against 0.0739 rad/s, max e_c 1714 against 1693 N m."""
+    (_, a), (loop, b) = reduced_runs["exudyn"], reduced_runs["numba"]
+    assert a.status == b.status == "completed"
+    assert b.summary["stopping_distance_m"] == pytest.approx(a.summary["stopping_distance_m"], rel=2e-3)
+    for k, rel in (("max_abs_e_omega_after_transient", 0.05), ("max_abs_e_c_after_transient", 0.10)):
+        assert b.summary[k] == pytest.approx(a.summary[k], rel=rel), k
+    # the first 0.1 s, before the WSP's first decisions part the two runs (a switch a tick apart at
+    # 0.1-0.15 s, 4e-5 rad/s): the same speeds within 3.3e-8 rad/s (measured)
+    k = int(np.searchsorted(a.signals["t"], 0.1))
+    np.testing.assert_allclose(b.signals["omega_w"][:k], a.signals["omega_w"][:k], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(b.signals["omega_r"][:k], a.signals["omega_r"][:k], rtol=0, atol=1e-6)
+    cnt = loop.plant._ga.cnt
+    assert cnt[C_STEPS] > 130000 and cnt[C_RESIDUALS] < 4 * cnt[C_STEPS]
