@@ -7,8 +7,10 @@ per solver step and the Jacobians computed:
 
     baseline                  suspension = connectors, jacobian = exudyn, jacobian_refresh_steps = 0
     + suspension in element   suspension = element (the 26 connectors and 7 loads in numba)
-    + element Jacobian        jacobian = element, jacobian_refresh_steps = 4 (the defaults)
+    + element Jacobian        jacobian = element, jacobian_refresh_steps = 4 (Exudyn's solver's defaults)
+    + numba integrator        integrator = numba, jacobian_refresh_steps = 8 (the defaults)
 
+(the first three under Exudyn's solver, integrator = exudyn)
 and the tabulated Hertz ellipse shape (not an option: the same numbers to 1e-12) as the time of one
 evaluation of the shape, iterated against tabulated, times the contacts evaluated per residual.
 
@@ -38,7 +40,8 @@ CONFIGS = (
      ["solver.suspension=connectors", "solver.jacobian=exudyn", "solver.jacobian_refresh_steps=0"]),
     ("+ suspension in the element", ["solver.suspension=element", "solver.jacobian=exudyn",
                                      "solver.jacobian_refresh_steps=0"]),
-    ("+ element Jacobian, refreshed (defaults)", []),
+    ("+ element Jacobian, refreshed", ["solver.integrator=exudyn"]),
+    ("+ numba integrator (defaults)", []),
 )
 
 
@@ -51,6 +54,10 @@ def _run(sets: list[str], seconds: float | None) -> tuple[float, float, float, f
     res = loop.run(progress=False)
     cpu, wall = time.process_time() - c0, time.perf_counter() - t0
     steps = (float(res.signals["t"][-1]) + sc.spec.test.settle_s) / sc.dt * sc.solver.steps_per_tick
+    if pl._ga is not None:                   # the numba integrator's own counts
+        from cdso_twin.integrator import C_JACOBIANS, C_RESIDUALS
+        cnt = pl._ga.cnt
+        return cpu, wall, float(res.signals["t"][-1]), cnt[C_RESIDUALS] / steps, float(cnt[C_JACOBIANS])
     return cpu, wall, float(res.signals["t"][-1]), pl._n_calls[0] / steps, float(pl._n_jac[0])
 
 

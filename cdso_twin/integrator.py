@@ -75,9 +75,12 @@ P_H, P_AM, P_AF, P_BETA, P_GAMMA, P_REL, P_ABS, P_CONTR, P_FULL = range(9)
 N_PAR = 9
 #: counters: steps, residual evaluations, Jacobians, Newton iterations (all since the state was
 #: built), the steps with a second iteration since the last refresh, the refresh rule's n, a
-#: Jacobian wanted at the next iteration, the iterations of the last step
-C_STEPS, C_RESIDUALS, C_JACOBIANS, C_ITERATIONS, C_SLOW, C_REFRESH, C_WANT_JAC, C_LAST_ITS = range(8)
-N_CNT = 8
+#: Jacobian wanted at the next iteration, the iterations of the last step, why it failed (or 0)
+C_STEPS, C_RESIDUALS, C_JACOBIANS, C_ITERATIONS, C_SLOW, C_REFRESH, C_WANT_JAC, C_LAST_ITS, C_FAIL = range(9)
+N_CNT = 9
+#: why the last step failed (cnt[C_FAIL]): Newton did not converge, or the state or the iteration
+#: matrix became NaN or infinite
+FAIL_NEWTON, FAIL_NOT_FINITE = 1, 2
 
 
 # ---- rotations ----------------------------------------------------------------------------------------
@@ -272,6 +275,9 @@ def iteration_matrix(st):
     Td = np.empty((3, 3))
     nu = np.empty(3)
     nb, n = st.dlt.shape[0], st.q.shape[0]
+    for k in range(n):
+        if not (math.isfinite(st.q[k]) and math.isfinite(st.v[k])):
+            return False
     for b in range(nb):                       # rotation columns along T(nu)^-1 T(Delta) e_j
         o = 6 * b + 3
         for i in range(3):
@@ -366,6 +372,8 @@ def step(st):
         cnt[C_ITERATIONS] += 1
         if cnt[C_WANT_JAC] or full:
             if not iteration_matrix(st):
+                cnt[C_LAST_ITS] = its
+                cnt[C_FAIL] = FAIL_NOT_FINITE
                 return -1
             cnt[C_WANT_JAC] = 0
         for k in range(n):
@@ -388,6 +396,8 @@ def step(st):
             break
         if not math.isfinite(res):
             if full:
+                cnt[C_LAST_ITS] = its
+                cnt[C_FAIL] = FAIL_NOT_FINITE
                 return -1
             diverged = True
         else:
@@ -412,6 +422,7 @@ def step(st):
                 residual(st)
     cnt[C_LAST_ITS] = its
     if not converged:
+        cnt[C_FAIL] = FAIL_NEWTON
         return -1
     for k in range(n):
         st.aalg[k] += (1.0 - af) / (1.0 - am) * st.a[k]
@@ -453,6 +464,7 @@ def start(st):
     st.cnt[C_WANT_JAC] = 1
     st.cnt[C_SLOW] = 0
     st.cnt[C_LAST_ITS] = 0
+    st.cnt[C_FAIL] = 0
     return ok
 
 
@@ -488,6 +500,9 @@ def plant_masses(mbs, idx: np.ndarray) -> np.ndarray:
             if kind == "GenericODE2" and np.any(np.asarray(ob["massMatrix"].GetPythonObject()) != 0.0):
                 raise ValueError(f"object {i}: the numba integrator needs a user-function element without mass")
             continue
+        if kind not in ("RigidBody", "Mass1D", "RotationalMass1D"):
+            raise ValueError(f"object {i} ({kind}): the numba integrator does not model it; "
+                             f"use solver.integrator = \"exudyn\"")
         i0 = mbs.GetNodeODE2Index(ob["nodeNumber"])
         if kind == "RigidBody":
             J = np.asarray(ob["inertia"], dtype=float)
@@ -498,11 +513,8 @@ def plant_masses(mbs, idx: np.ndarray) -> np.ndarray:
             M[i0 + 3:i0 + 6] += J[:3]
         elif kind == "Mass1D":
             M[i0] += ob["mass"]
-        elif kind == "RotationalMass1D":
-            M[i0] += ob["inertia"]
         else:
-            raise ValueError(f"object {i} ({kind}): the numba integrator does not model it; "
-                             f"use solver.integrator = \"exudyn\"")
+            M[i0] += ob["inertia"]
     mass = M[idx]
     if np.any(mass <= 0.0):
         raise ValueError("the numba integrator needs a positive mass or inertia on every coordinate")
@@ -529,6 +541,19 @@ def new_state(plant, n_bodies: int, ref: np.ndarray, eargs: tuple, jargs: tuple)
     return GAState(z(), z(), z(), z(), z(), z(), z(), z(), np.zeros((n_bodies, 3)), np.ascontiguousarray(ref, float),
                    plant_masses(plant.mbs, plant._idx), np.zeros((n, n)), np.zeros((n, n)), z(), z(),
                    np.zeros((n_bodies, 9)), par, cnt, eargs, jargs)
+
+
+def state_of(plant, n_bodies: int, ref: np.ndarray, eargs: tuple, jargs: tuple) -> tuple[GAState, object]:
+    """The plant's integrator state and its compiled :func:`steps` (FastCall), built at the first
+    run and again whenever the plant's solver settings or HIL period have changed since (they are
+    read into the state: the step size, the method's parameters, the Newton rules)."""
+    from .jit import FastCall
+    key = (plant.solver, plant.dt)
+    if plant._ga is None or plant._ga_for != key:
+        plant._ga = new_state(plant, n_bodies, ref, eargs, jargs)
+        plant._ga_steps = FastCall(steps)
+        plant._ga_for = key
+    return plant._ga, plant._ga_steps
 
 
 def global_state(st: GAState, idx: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -571,8 +596,9 @@ def run(plant, st: GAState, run_steps, tick, t_end: float) -> None:
                                    f"(the Newton iteration matrix is singular)") from None
             calls[0] += 1
             if done < n:
-                raise RuntimeError(f"numba integrator failed at t = {(k + done) * h:.4f} s (Newton did not "
-                                   f"converge in {MAX_ITERATIONS} iterations)")
+                why = (f"Newton did not converge in {MAX_ITERATIONS} iterations" if st.cnt[C_FAIL] == FAIL_NEWTON
+                       else "the state became NaN or infinite")
+                raise RuntimeError(f"numba integrator failed at t = {(k + done) * h:.4f} s ({why})")
             k += n
     finally:
         plant._ga_live = False

@@ -129,7 +129,8 @@ def _build_reduced(sc: Scenario) -> Plant:
 #: 3.3e-3 rad/s and 5.5 N at 1e-2 (tests/test_rig3d.py::test_newton_tolerance_of_the_3d_plant);
 #: the time-step error in that transient is ~6e-4 rad/s. Jacobian defaults (issue 11,
 #: docs/rig3d.md "How the solve is made fast"): the 3D plant's own numba Jacobian, refreshed after 4
-#: steps that needed a second Newton iteration (2.2 instead of 3.5 residuals a step); the reduced
+#: steps that needed a second Newton iteration (2.2 instead of 3.5 residuals a step; 8 under the
+#: numba integrator, the 3D plant's default: cdso_twin.solver.NUMBA_REFRESH_STEPS); the reduced
 #: plant keeps Exudyn's numerical one and rule (its analytic Jacobian, solver.jacobian = "element",
 #: is 16 % faster but moves the chaotic slide sequence of the nominal run: dump counts by up to
 #: 3 %, the distance by 0.2 m; the reduced plant is the reference of the paper's figures).

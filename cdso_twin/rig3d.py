@@ -1202,7 +1202,8 @@ class Rig3DPlant:
         self.N_lc[:] = self.W_wheel
         self._gf_m = np.zeros(NCOORD)
         self._calls_measured = -1
-        self._ga: Any = None                      # the numba integrator's state, once it has run
+        self._ga: Any = None                      # the numba integrator's state, once it has run,
+        self._ga_for: Any = None                  # for these settings (integrator.state_of)
         self._ga_live = False                     # True while it runs
         #: static wheel load (N), the reference of the wheel-unloading monitor
         self.static_wheel_load = self.W_wheel
@@ -1290,18 +1291,11 @@ class Rig3DPlant:
         else:
             run_sampled(self.mbs, self.solver, "3d", self.dt, t_end, tick)
 
-    def _integrator(self):
-        """The numba integrator's state (:class:`cdso_twin.integrator.GAState`), built once."""
-        if self._ga is None:
-            from . import integrator as ga
-            self._ga = ga.new_state(self, N_BODIES, self._ref, self._element_args, self.jacobian_args())
-            self._ga_steps = FastCall(ga.steps)
-        return self._ga
-
     def _run_numba(self, tick, t_end: float) -> None:
         """:meth:`run` by the numba integrator (:func:`cdso_twin.integrator.run`)."""
-        from .integrator import run
-        run(self, self._integrator(), self._ga_steps, tick, t_end)
+        from . import integrator as ga
+        st, run_steps = ga.state_of(self, N_BODIES, self._ref, self._element_args, self.jacobian_args())
+        ga.run(self, st, run_steps, tick, t_end)
 
     def _ga_global(self) -> tuple[np.ndarray, np.ndarray]:
         """The numba integrator's coordinates and velocities in Exudyn's global ODE2 order."""

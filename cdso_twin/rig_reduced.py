@@ -238,7 +238,8 @@ class ReducedRigPlant:
                                         visualization=VObjectGenericODE2(show=False)))
         mbs.Assemble()
         self._idx = np.array([mbs.GetNodeODE2Index(n) for n in nodes])    # the element's coordinates
-        self._ga: Any = None                      # the numba integrator's state, once it has run
+        self._ga: Any = None                      # the numba integrator's state, once it has run,
+        self._ga_for: Any = None                  # for these settings (integrator.state_of)
         self._ga_live = False                     # True while it runs
         self._beta = drive_lag_factor(rig.drive_bandwidth_hz, dt)
         self.theta_r = np.zeros(N_ROLLERS)
@@ -342,9 +343,7 @@ class ReducedRigPlant:
         "numba"``, by :func:`cdso_twin.integrator.run` with the analytic Jacobian."""
         if self.solver.integrator_of(PLANT_REDUCED) == "numba":
             from . import integrator as ga
-            if self._ga is None:
-                self._ga = ga.new_state(self, 0, np.zeros(NCOORD), self._element_args, self._jacobian_args)
-                self._ga_steps = FastCall(ga.steps)
-            ga.run(self, self._ga, self._ga_steps, tick, t_end)
+            st, run_steps = ga.state_of(self, 0, np.zeros(NCOORD), self._element_args, self._jacobian_args)
+            ga.run(self, st, run_steps, tick, t_end)
         else:
             run_sampled(self.mbs, self.solver, PLANT_REDUCED, self.dt, t_end, tick)

@@ -17,7 +17,8 @@ PLANT_JACOBIAN = {name: entry.jacobian for name, entry in REGISTRY.items()}
 #: much as 25 residuals, twice its share under Exudyn's solver, and refreshing after 8 instead of 4
 #: slow steps makes the nominal test's steps 13-17 % cheaper (2.2 residuals a step either way;
 #: bench/bench_3d.py, docs/benchmarks.md "The 3D plant"). Reduced: its analytic Jacobian and the
-#: inverse cost about 3 residuals (bench/bench_nominal.py)
+#: inverse cost about 5 residuals (2.7 against 0.5 us); 4 was faster than 1 or full Newton on the
+#: nominal test (4.6 s against 5.1 and 5.0 s, bench/bench_nominal.py on a busy machine)
 NUMBA_REFRESH_STEPS = {PLANT_3D: 8, PLANT_REDUCED: 4}
 
 
@@ -60,15 +61,15 @@ class SolverSettings(Validated):
         None, choices=("element", "exudyn"),
         doc="the rig element's Jacobian: its own (element; 3D plant: coloured finite differences in numba, "
             "0.2 ms; reduced plant: analytic) or Exudyn's numerical differentiation (exudyn: 133 resp. 25 "
-            "Python calls of the element); unset: the plant's default (PLANT_JACOBIAN: 3D element, reduced "
-            "exudyn)")
+            "Python calls of the element); unset: the element's under integrator = \"numba\", else the "
+            "plant's default (PLANT_JACOBIAN: 3D element, reduced exudyn)")
     jacobian_refresh_steps: int | None = param(
         None, ge=0, le=1000,
         doc="modified Newton: the Jacobian is refreshed once this many steps have needed a second Newton "
             "iteration since the last refresh (3D plant: most steps then converge in one, 2.2 residuals a "
             "step instead of 3.5, one Jacobian every ~25 steps); 0: only when an iteration reduces the error "
             "by less than modified_newton_contractivity (Exudyn's rule); unset: the plant's default (3D 4, "
-            "reduced 0)")
+            "reduced 0; under the numba integrator NUMBA_REFRESH_STEPS: 3D 8, reduced 4)")
 
     def _check(self, source: str, prefix: str) -> None:
         p = f"{prefix}." if prefix else ""
@@ -106,7 +107,7 @@ class SolverSettings(Validated):
         if n is not None:
             return n
         if self.integrator_of(plant) == "numba":
-            return NUMBA_REFRESH_STEPS[plant]
+            return NUMBA_REFRESH_STEPS.get(plant, PLANT_JACOBIAN[plant][1])
         return PLANT_JACOBIAN[plant][1]
 
     def newton(self, plant: str) -> tuple[float, float, float]:

@@ -123,8 +123,16 @@ class StateRecorder:
         if not self.every:
             self.sample = self._off                            # type: ignore[method-assign]
             return
-        self._now = plant.ode2_coordinates     # either integrator's state (Rig3DPlant.ode2_coordinates)
+        # either integrator's state (Rig3DPlant.ode2_coordinates); a plant without that method: its
+        # Exudyn system's current configuration
+        self._now = getattr(plant, "ode2_coordinates", None) or self._exudyn_state(plant)
         self._nq = len(self._now()[0])
+
+    @staticmethod
+    def _exudyn_state(plant):
+        import exudyn as exu
+        sd, cur = plant.mbs.systemData, exu.ConfigurationType.Current
+        return lambda: (np.asarray(sd.GetODE2Coordinates(cur)), np.asarray(sd.GetODE2Coordinates_t(cur)))
 
     @staticmethod
     def _off(k: int, t: float) -> None:

@@ -4,6 +4,7 @@ error paths."""
 
 import numpy as np
 import pytest
+from numba import njit
 from scipy.spatial.transform import Rotation
 
 from cdso_twin import SCENARIOS_DIR
@@ -114,8 +115,8 @@ def transients():
 
 def test_the_same_transient_as_exudyns_solver(transients):
     """The two integrators of the same model: the Lie-group updates differ (Brüls-Cardona against
-    Exudyn's sigma-modified one), both second order; measured 2.6e-6 rad/s and 0.07 N apart, the
-    time-step error of this transient being 6e-4 rad/s and ~500 N."""
+    Exudyn's sigma-modified one), both second order; measured 3.2e-6 rad/s and 0.04 N apart, the
+    time-step error of this transient being 4.5e-4 ... 5.7e-4 rad/s."""
     a, b = transients[("numba", 1e-8)], transients[("exudyn", 1e-8)]
     assert np.max(np.abs(a.omega_w - b.omega_w)) < 2e-5
     assert np.max(np.abs(a.T_lc - b.T_lc)) < 1.0
@@ -127,7 +128,7 @@ def test_the_same_transient_as_exudyns_solver(transients):
 
 def test_newton_tolerance_as_exudyns(transients):
     """The default tolerance against a 1e-8 solve, as test_rig3d.py's for Exudyn's solver: no worse
-    (measured 2.5e-6 rad/s and 0.06 N)."""
+    (measured 9.9e-6 rad/s and 0.03 N; Exudyn's solver 8.1e-6 rad/s and 0.03 N)."""
     for k in ("numba", "exudyn"):
         a, b = transients[(k, None)], transients[(k, 1e-8)]
         assert np.max(np.abs(a.omega_w - b.omega_w)) < 1e-4, k
@@ -137,11 +138,20 @@ def test_newton_tolerance_as_exudyns(transients):
 
 
 def test_one_against_ten_steps_a_period():
-    """The time-step error of the transient with the numba integrator, 1 against 10 steps per HIL
-    period, is Exudyn's (test_rig3d.py): within 1e-3 rad/s and 1 kN."""
-    a, b = _transient("numba"), _transient("numba", steps=10)
-    assert np.max(np.abs(a.omega_w - b.omega_w)) < 1e-3
-    assert np.max(np.abs(a.T_lc - b.T_lc)) < 1000.0
+    """The time-step error of the transient, 1 against 10 steps per HIL period, is no worse with
+    the numba integrator than with Exudyn's solver (measured 4.5e-4 rad/s and 0.04 N against
+    5.7e-4 rad/s and 4.5 N), and it converges: 10 against 40 steps is an order of magnitude closer.
+    (Exudyn's solver converges less well with sub-steps: at 10 steps it is 1.2e-4 rad/s and 4.4 N
+    off the numba integrator's 40, against the numba integrator's own 3.8e-5 rad/s and 0.009 N. A
+    likely cause: its rotation vectors run up to |nu| = 2 pi, where the tangent operator of the
+    rotation vector is singular; the numba integrator keeps |nu| <= pi.)"""
+    d = lambda a, b: (np.max(np.abs(a.omega_w - b.omega_w)), np.max(np.abs(a.T_lc - b.T_lc)))
+    n1, n10, n40 = (_transient("numba", steps=k) for k in (1, 10, 40))
+    e1, e10 = _transient("exudyn"), _transient("exudyn", steps=10)
+    numba, exudyn, fine = d(n1, n10), d(e1, e10), d(n10, n40)
+    assert numba[0] <= 1.2 * exudyn[0] and numba[0] < 1e-3, (numba, exudyn)
+    assert numba[1] <= max(1.2 * exudyn[1], 1.0), (numba, exudyn)
+    assert fine[0] < 0.2 * numba[0], (fine, numba)
 
 
 def test_states_and_outputs_come_from_the_integrator():
@@ -164,7 +174,8 @@ def test_states_and_outputs_come_from_the_integrator():
 
 
 def test_a_diverged_step_is_a_clear_failure():
-    """A step whose Newton does not converge ends the run as failed, saying when."""
+    """A step whose state becomes NaN ends the run as failed, saying when and why (a step whose
+    Newton does not converge in 25 iterations says so instead; no test case reaches that)."""
     sc = load_scenario(NOMINAL, ["test.max_time_s=0.3", "test.settle_s=0.0"])
     loop = HILLoop(sc, plant="3d")
     pl = loop.plant
@@ -182,6 +193,7 @@ def test_a_diverged_step_is_a_clear_failure():
     res = loop.run(progress=False)
     assert res.status == "failed"
     assert res.error.startswith("simulation diverged: numba integrator failed at t = 0.10"), res.error
+    assert res.error.endswith("(the state became NaN or infinite)"), res.error
 
 
 # ---- the reduced plant (an option there: Exudyn's solver stays its default) ----------------------------
@@ -218,3 +230,98 @@ def test_the_reduced_nominal_test_under_either_integrator(reduced_runs):
     np.testing.assert_allclose(b.signals["omega_r"][:k], a.signals["omega_r"][:k], rtol=0, atol=1e-6)
     cnt = loop.plant._ga.cnt
     assert cnt[C_STEPS] > 130000 and cnt[C_RESIDUALS] < 4 * cnt[C_STEPS]
+
+
+@njit
+def _field(st, i):
+    """The integrator's S, par or r (the arrays themselves, not copies)."""
+    return st.S if i == 0 else (st.par.reshape(1, -1) if i == 1 else st.r.reshape(1, -1))
+
+
+@njit
+def _state(st):
+    return st.q, st.v, st.a, st.dlt
+
+
+def test_iteration_matrix_is_the_residuals_derivative():
+    """S (the iteration matrix, with the rotation columns along the increments and the gyroscopic
+    term) against central differences of beta h^2 r along each Newton update direction (q or the
+    rotation increment by -e, v by -gamma' e, a by -beta' e), on a spinning, braked state."""
+    from cdso_twin.integrator import P_AF, P_AM, P_BETA, P_GAMMA, P_H, _positions, _predict, iteration_matrix, residual
+    pl = _plant()
+    pl.hold_speed(np.full(4, -19000.0))
+    pl.run(lambda t: True, 0.08)                  # the wheelsets turned 2.8 rad: T(nu) far from I
+    st = pl._ga
+    _predict(st)
+    cache = pl._cache.copy()
+    assert iteration_matrix(st)
+    S, par = _field(st, 0).copy(), _field(st, 1)[0]
+    h, beta, gamma, am, af = par[P_H], par[P_BETA], par[P_GAMMA], par[P_AM], par[P_AF]
+    bp, gp, sc = (1 - am) / (h * h * beta * (1 - af)), gamma / (h * beta), beta * h * h
+    q, v, a, dlt = _state(st)
+    base = [x.copy() for x in (q, v, a, dlt)]
+
+    def r_of(k, e):
+        for x, y in zip((q, v, a, dlt), base):
+            x[...] = y
+        if k < 42 and k % 6 >= 3:
+            dlt[k // 6, k % 6 - 3] -= e
+        else:
+            q[k] -= e
+        v[k] -= gp * e
+        a[k] -= bp * e
+        _positions(st)
+        pl._cache[:, :] = cache                   # every evaluation from the same warm start
+        residual(st)
+        return sc * _field(st, 2)[0].copy()
+
+    worst = 0.0
+    for k in range(NCOORD):
+        e = 1e-7 * max(1e-2, abs(base[0][k]))
+        col = -(r_of(k, e) - r_of(k, -e)) / (2 * e)
+        scale = max(np.abs(col).max(), 1e-6 * np.abs(S).max())
+        worst = max(worst, np.abs(col - S[:, k]).max() / scale)
+    for x, y in zip((q, v, a, dlt), base):
+        x[...] = y
+    assert worst < 2e-3, worst                     # measured 2.3e-5
+
+
+def test_a_connector_is_refused():
+    import exudyn as exu
+
+    pl = _plant()
+    mbs = pl.mbs
+    m0 = mbs.AddMarker(exu.utilities.MarkerNodeCoordinate(nodeNumber=0, coordinate=0))
+    m1 = mbs.AddMarker(exu.utilities.MarkerNodeCoordinate(nodeNumber=1, coordinate=0))
+    mbs.AddObject(exu.utilities.CoordinateSpringDamper(markerNumbers=[m0, m1], stiffness=1.0))
+    with pytest.raises(ValueError, match=r"CoordinateSpringDamper\): the numba integrator does not model it"):
+        plant_masses(mbs, pl._idx)
+
+
+@pytest.mark.parametrize("sets, tol", [({"solver": "TrapezoidalIndex2"}, 2e-3), ({"modified_newton": False}, 1e-6)])
+def test_newmark_and_full_newton(sets, tol):
+    """Exudyn's other method (TrapezoidalIndex2: Newmark's trapezoidal rule) and full Newton under
+    the numba integrator, each solved to 1e-8: the transient within the time-step error resp. the
+    same solution as the default's."""
+    def run(**kw):
+        pl = Rig3DPlant(SC.rig, SC.vehicle, SC.vehicle_3d, 2e-4, 80 / 3.6,
+                        SolverSettings(integrator="numba", newton_relative_tolerance=1e-8, **kw))
+        pl.hold_speed(np.full(4, -19000.0))
+        pl.run(lambda t: True, 0.1)
+        pl.measure(exact=True)
+        return pl
+    a, b = run(), run(**sets)
+    assert np.max(np.abs(a.omega_w - b.omega_w)) < tol
+    if "modified_newton" in sets:
+        assert b._ga.cnt[C_JACOBIANS] >= b._ga.cnt[C_STEPS]          # a Jacobian at every iteration
+
+
+def test_new_settings_rebuild_the_integrator():
+    pl = _plant()
+    pl.run(lambda t: True, 0.01)
+    st = pl._ga
+    pl.run(lambda t: True, 0.01)
+    assert pl._ga is st                              # the same settings: the same state
+    pl.solver = SolverSettings(newton_relative_tolerance=1e-8)
+    pl.run(lambda t: True, 0.01)
+    assert pl._ga is not st and pl._ga.cnt[C_STEPS] == 50

@@ -155,7 +155,8 @@ def test_solver_step_against_ten_times_smaller():
 def test_newton_tolerance_of_the_3d_plant():
     """The 3D plant's default Newton settings (relative 1e-4, contractivity 0.1) against a tight
     solve (1e-8), brake held at 19 kN m and a motor-torque step, 0.3 s: far below the time-step
-    error (0.0006 rad/s and ~500 N for 1 against 10 steps per period in the same transient)."""
+    error (1 against 10 steps per period in the same transient: 4.5e-4 rad/s and 0.04 N under the
+    numba integrator, the default, 5.7e-4 rad/s and 4.5 N under Exudyn's solver)."""
     out = []
     for rel in (None, 1e-8):
         pl = _plant(80 / 3.6)
