@@ -127,12 +127,16 @@ def test_the_same_transient_as_exudyns_solver(transients):
 
 
 def test_newton_tolerance_as_exudyns(transients):
-    """The default tolerance against a 1e-8 solve, as test_rig3d.py's for Exudyn's solver: no worse
-    (measured 9.9e-6 rad/s and 0.03 N; Exudyn's solver 8.1e-6 rad/s and 0.03 N)."""
+    """The default tolerance against a 1e-8 solve: both integrators within the bounds of
+    test_rig3d.py::test_newton_tolerance_of_the_3d_plant (1e-4 rad/s, 5 N), and the numba
+    integrator's error within 2x Exudyn's (measured 9.9e-6 rad/s and 0.03 N; Exudyn's solver
+    8.1e-6 rad/s and 0.03 N)."""
+    err = {}
     for k in ("numba", "exudyn"):
         a, b = transients[(k, None)], transients[(k, 1e-8)]
-        assert np.max(np.abs(a.omega_w - b.omega_w)) < 1e-4, k
-        assert np.max(np.abs(a.T_lc - b.T_lc)) < 5.0, k
+        err[k] = np.max(np.abs(a.omega_w - b.omega_w)), np.max(np.abs(a.T_lc - b.T_lc))
+        assert err[k][0] < 1e-4 and err[k][1] < 5.0, (k, err[k])
+    assert err["numba"][0] < 2 * err["exudyn"][0] and err["numba"][1] < 2 * err["exudyn"][1] + 0.01, err
     cnt = transients[("numba", None)]._ga.cnt
     assert cnt[C_STEPS] == 1500 and 1500 * 2 <= cnt[C_RESIDUALS] < 1500 * 2.5 and 0 < cnt[C_JACOBIANS] < 60
 
