@@ -199,6 +199,20 @@ def _slice_range(py, R11, ey, P, WT):
 
 
 @njit(cache=True, inline="always")
+def slice_tables(P):
+    """The geometry scalars of P that :func:`slice_gap` reads, unpacked once per scan: (rail, Rc,
+    xc, yc, zc, wy0, wh, iwh, wn, ry0, rh, irh, rn, ymax), iwh and irh the reciprocal table steps,
+    ymax the end of the roller's table."""
+    wy0 = P[I_WY0]
+    wh = P[I_WH]
+    ry0 = P[I_RY0]
+    rh = P[I_RH]
+    rn = int(P[I_RN])
+    return (P[I_RC] == 0.0, P[I_RC], P[I_XC], P[I_YC], P[I_ZC], wy0, wh, 1.0 / wh, int(P[I_WN]), ry0, rh, 1.0 / rh,
+            rn, ry0 + rn * rh)
+
+
+@njit(cache=True, inline="always")
 def slice_gap(u, px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, ex, ey, ez, tx, ty, tz, th0,
                P, WT, RT, tables):
     """Gap of the wheel slice u near its facing point, and the theta offset from th0 of its
@@ -277,17 +291,9 @@ def _scan_candidates(px, py, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P,
     above the margin and ranked by the minimum of the parabola through three slices."""
     ex, ey, ez, tx, ty, tz, th0 = facing_frame(px, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P)
     k0, k1 = _slice_range(py, R11, ey, P, WT)
-    wy0 = P[I_WY0]
-    wh = P[I_WH]
-    wn = int(P[I_WN])
-    ry0 = P[I_RY0]
-    rh = P[I_RH]
-    rn = int(P[I_RN])
-    ymax = ry0 + rn * rh
+    tables = slice_tables(P)
+    wy0 = tables[5]
     hs = P[I_SCAN]
-    iwh = 1.0 / wh
-    irh = 1.0 / rh
-    tables = (P[I_RC] == 0.0, P[I_RC], P[I_XC], P[I_YC], P[I_ZC], wy0, wh, iwh, wn, ry0, rh, irh, rn, ymax)
     tol = 3e-4 + 0.5 * R01 * R01
     zone = has_zone(P)
     zs0 = P[I_ZS0] if zone else 0.0

@@ -71,7 +71,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .detection import C_ZHI, C_ZLO, facing_frame, slice_gap
+from .detection import C_ZHI, C_ZLO, facing_frame, slice_gap, slice_tables
 from .fastsim import NX, spin_march, strip_closed_form, strip_tables
 from .frames import rotation_matrix
 from .geometry import slice_newton, write_contact
@@ -120,15 +120,8 @@ from .layout import (
     I_KS,
     I_MU0,
     I_RC,
-    I_RH,
-    I_RN,
-    I_RY0,
     I_SIGMA,
-    I_WH,
-    I_WN,
-    I_WY0,
     I_XC,
-    I_YC,
     I_YTAPE,
     I_ZC,
     NCONT,
@@ -185,15 +178,8 @@ def strip_forces(px, py, pz, rx, ry, rz, vx, vy, vz, wx, wy, wz, omega_r, P, WT,
             sums[g, j] = 0.0
     R00, R01, R02, R10, R11, R12, R20, R21, R22 = rotation_matrix(rx, ry, rz)
     ex, ey, ez, tx, ty, tz, th0 = facing_frame(px, pz, R00, R01, R02, R10, R11, R12, R20, R21, R22, P)
-    wy0 = P[I_WY0]
-    wh = P[I_WH]
-    wn = int(P[I_WN])
-    ry0 = P[I_RY0]
-    rh = P[I_RH]
-    rn = int(P[I_RN])
-    ymax = ry0 + rn * rh
-    tables = (P[I_RC] == 0.0, P[I_RC], P[I_XC], P[I_YC], P[I_ZC], wy0, wh, 1.0 / wh, wn, ry0, rh, 1.0 / rh,
-              rn, ymax)
+    tables = slice_tables(P)
+    wy0, wh, wn, ry0, ymax = tables[5], tables[6], tables[8], tables[9], tables[13]
     rail = P[I_RC] == 0.0
     xc = P[I_XC]
     zc = P[I_ZC]
